@@ -68,7 +68,9 @@ def test_pressing_on_the_desk_reads_negative_fz(robot):
     truth = plant.true_wrench()
     assert plant.contact_active()
     assert truth[2] < -3.0
-    assert wrench[2] == pytest.approx(truth[2], rel=0.03, abs=0.1)
+    # ~0.2 N apart with either desk friction model; the press relaxes to ~6 N (the desk contact creeps sideways
+    # under the arm's lateral pull, scene.xml), hence 5 % rather than the 3 % the 8 N press of a sticking desk met
+    assert wrench[2] == pytest.approx(truth[2], rel=0.05, abs=0.1)
 
 
 def test_observer_beats_quasi_static_in_fast_free_motion(robot):

@@ -5,10 +5,10 @@ settle (1 s), fast free motion (a 16 cm circle at 0.25 m/s, 4 s), move down over
 (command 5 mm into it), hold, slide 8 cm while pressing and back (4 cm/s), lift off. Every estimator variant is
 fed the same 250 Hz readings; "+cal" variants use the plant calibration (torque-constant scale from a known mass,
 friction identified from free motion, ``filic.estimation.calibration``), all variants are tared at the start.
-Contact samples are those where the true force exceeds 1 N. While the tool slides, the plant's true contact force
-chatters (the compliant wrist stick-slips: the peg loses contact for milliseconds at a time); no estimator built on
-250 Hz joint torques can follow that, so the metrics also give the error against the truth low-passed at 10 Hz
-(zero phase, ``force_rmse_contact_lowpass_n``) and during the static press alone (``force_rmse_press_n``).
+Contact samples are those where the true force exceeds 1 N. The metrics give the error against the raw truth, against
+the truth low-passed at 10 Hz (zero phase, ``force_rmse_contact_lowpass_n``: what 250 Hz joint torques can follow)
+and during the static press alone (``force_rmse_press_n``). The desk contact's friction reference (``scene.xml``,
+pair ``peg_desk``) keeps the sliding contact from hopping, a MuJoCo soft-cone artefact described there.
 """
 
 from __future__ import annotations

@@ -22,4 +22,24 @@
           friction="0.4 0.005 0.0001" solref="0.004 1" solimp="0.95 0.99 0.001"/>
     <camera name="overview" pos="0.95 -0.75 0.65" xyaxes="0.62 0.78 0 -0.3 0.24 0.92" fovy="50"/>
   </worldbody>
+
+  <!--
+    Peg on desk: the same friction, solref and solimp as the two geoms (the peg's tool_collision class), plus a
+    friction reference time constant (solreffriction) of 0.5 s instead of solref's 4 ms.
+
+    Why: in MuJoCo's soft elliptic-cone contact a sliding contact carries force only while the normal residual
+    jar_n = a_n - aref_n stays below mu |jar_t|, with jar_t = a_t + b_t v_t and b_t = 2 / (dmax timeconst); the
+    steady contact force needs mu b_t v_t < f_n R_n (R_n the normal regulariser). With solref's 4 ms
+    (b_t = 505 1/s), 4 cm/s of sliding at mu 0.4 asks for 8 m/s^2 of separation, more than the press gives the
+    arm: the peg hopped off the desk in about 70 % of the physics steps (5 um hops at 200 Hz, true force chattering
+    0-37 N around a 7.5 N mean; a free peg on two slide joints does the same, mu = 0 removes it). With 0.5 s
+    (b_t = 4 1/s) the sliding force is smooth and still mu f_n. The price: MuJoCo's friction is
+    velocity-regularised, and the same b_t sets the creep under a tangential load below the friction limit
+    (v = F_t R_n / (impratio b_t)): about 1 mm/s at 60-80 % of the limit here (4 ms: 10 um/s). Only peg-desk
+    contacts use this pair; the peg-in-hole block keeps the geoms' parameters.
+  -->
+  <contact>
+    <pair name="peg_desk" geom1="peg" geom2="desk" condim="4" friction="0.4 0.4 0.005 0.0001 0.0001"
+          solref="0.004 1" solreffriction="0.5 1" solimp="0.95 0.99 0.001 0.5 2"/>
+  </contact>
 </mujoco>
