@@ -10,7 +10,8 @@ from filic.policy import bench
 
 def test_bench_cpu_preset_reports_contract_keys(tmp_path: Path) -> None:
     out = tmp_path / "bench"
-    args = ["--preset", "cpu", "--out", str(out), "--iters", "5", "--warmup", "1", "--rounds", "1", "--no-search"]
+    args = ["--preset", "cpu", "--out", str(out), "--iters", "5", "--warmup", "1", "--rounds", "1", "--no-search",
+            "--no-compile"]
     assert bench.main(args) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["params"] > 1_000_000 and m["backend"] in ("torch", "onnx")

@@ -81,6 +81,14 @@ def test_onnx_backend_matches_torch(tiny_run: Path, tiny_dataset: Path) -> None:
     assert np.max(np.abs(q.predict_chunk(o) - torch_policy.predict_chunk(o)) / std) < 0.5
 
 
+def test_compiled_torch_backend_matches_eager(tiny_run: Path, tiny_dataset: Path) -> None:
+    eager = FilicPolicy.load(tiny_run, backend="torch")
+    compiled = FilicPolicy.load(tiny_run, backend="torch", compile=True)  # compiles in the constructor
+    assert compiled.compiled and not eager.compiled
+    for o in _episode_obs(tiny_dataset, 1)[:3]:
+        np.testing.assert_allclose(compiled.predict_chunk(o), eager.predict_chunk(o), atol=1e-5)
+
+
 def test_camera_frames_of_another_size_are_resized(tiny_run: Path, tiny_dataset: Path) -> None:
     policy = FilicPolicy.load(tiny_run, backend="torch")
     o = _episode_obs(tiny_dataset)[2]

@@ -4,7 +4,8 @@ A tick is ``FilicPolicy.act``: observation checks, stacking (and resizing where 
 the forward pass with z = 0 and temporal ensembling. Weights are random (latency does not depend on them).
 Every configuration is compared against torch fp32 for accuracy (max |difference| of the action chunk in
 dataset-std units). For a preset whose default tick is over the budget (40 ms p95), a search reports what each
-step bought: backend, threads, reduced precision (bf16 on AMX/AVX512-BF16 CPUs, int8 ONNX), resolution.
+step bought: threads, backend, ``torch.compile`` with freezing (pre-packed oneDNN weights, fused element-wise
+ops), reduced precision (bf16 on AMX/AVX512-BF16 CPUs, int8 ONNX), and only then resolution.
 Caching the encoder across ticks is not an option: the images change every tick.
 """
 
@@ -39,11 +40,12 @@ class Setting:
     precision: str  # fp32 | bf16 (torch) | int8 (onnx)
     threads: int
     image_size: tuple[int, int]
+    compiled: bool = False  # torch.compile with freezing (torch backend only)
 
     @property
     def name(self) -> str:
         h, w = self.image_size
-        return f"{self.backend}-{self.precision}-t{self.threads}-{h}x{w}"
+        return f"{self.backend}-{self.precision}{'-compiled' if self.compiled else ''}-t{self.threads}-{h}x{w}"
 
 
 def _model(cfg: FilicConfig, size: tuple[int, int], seed: int) -> FilicModel:
@@ -79,6 +81,7 @@ def _policy(model: FilicModel, s: Setting, cache: Path) -> FilicPolicy:
         precision="bf16" if s.precision == "bf16" else "fp32",
         quantize=s.precision == "int8",
         cache_dir=cache,
+        compile=s.compiled,
     )
 
 
@@ -122,6 +125,7 @@ class Candidate:
             "setting": s.name,
             "backend": s.backend,
             "precision": s.precision,
+            "compiled": s.compiled,
             "threads": s.threads,
             "image_size": list(s.image_size),
             "camera_size": list(self.camera_size),
@@ -179,6 +183,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--warmup", type=int, default=5)
     p.add_argument("--threads", type=int, default=None, help="threads of the headline setting (default: cores)")
     p.add_argument("--no-search", action="store_true", help="only the default-resolution comparison")
+    p.add_argument("--no-compile", action="store_true", help="skip the torch.compile settings (they compile first)")
     p.add_argument("--seed", type=int, default=0)
     return p
 
@@ -194,17 +199,21 @@ def main(argv: list[str]) -> int:
     settings = [Setting("torch", "fp32", t, size) for t in sorted({1, cores})]
     settings += [Setting("onnx", "fp32", t, size) for t in sorted({1, cores})]
     settings.append(Setting("onnx", "int8", cores, size))
+    if not args.no_compile:
+        settings.append(Setting("torch", "fp32", cores, size, compiled=True))
     if _bf16_ok():
         settings.append(Setting("torch", "bf16", cores, size))
+        if not args.no_compile:
+            settings.append(Setting("torch", "bf16", cores, size, compiled=True))
     load_before = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="filic_bench_") as tmp:
         cache = Path(tmp)
         results = measure_all(cfg, settings, size, args, cache)
-        fp32 = [r for r in results if r["precision"] == "fp32"]
+        fp32 = [r for r in results if r["precision"] == "fp32" and not r["compiled"]]
         auto = next(r for r in fp32 if r["backend"] == auto_backend("cpu") and r["threads"] == cores)
         best = min(results, key=lambda r: r["p95_ms"])
         search = None
-        if not args.no_search and best["p95_ms"] >= BUDGET_MS:
+        if not args.no_search:
             search = _search(cfg, results, cores, args, cache)
     metrics: dict[str, Any] = {
         "preset": args.preset,
@@ -250,11 +259,9 @@ def _search(
     """Ordered steps from the torch fp32 baseline to a tick under budget, with what each step bought."""
     size = cfg.image_size
 
-    def pick(backend: str, precision: str, threads: int) -> dict[str, Any] | None:
-        return next(
-            (r for r in results if (r["backend"], r["precision"], r["threads"]) == (backend, precision, threads)),
-            None,
-        )
+    def pick(backend: str, precision: str, threads: int, compiled: bool = False) -> dict[str, Any] | None:
+        key = (backend, precision, threads, compiled)
+        return next((r for r in results if (r["backend"], r["precision"], r["threads"], r["compiled"]) == key), None)
 
     steps: list[dict[str, Any]] = []
 
@@ -267,25 +274,29 @@ def _search(
     add("baseline: torch fp32, 1 thread", pick("torch", "fp32", 1))
     add(f"threads 1 -> {cores}", pick("torch", "fp32", cores))
     add("ONNX Runtime fp32", pick("onnx", "fp32", cores))
-    reduced = [r for r in (pick("onnx", "int8", cores), pick("torch", "bf16", cores)) if r is not None]
-    best_reduced = min(reduced, key=lambda r: r["p95_ms"])
-    add(f"reduced precision: {best_reduced['backend']} {best_reduced['precision']}", best_reduced)
-    others = [r for r in reduced if r is not best_reduced]
-    backend, precision = best_reduced["backend"], best_reduced["precision"]
+    add("torch.compile (freezing) fp32", pick("torch", "fp32", cores, True))
+    eager_reduced = [r for r in (pick("onnx", "int8", cores), pick("torch", "bf16", cores)) if r is not None]
+    if eager_reduced:
+        first = min(eager_reduced, key=lambda r: r["p95_ms"])
+        add(f"reduced precision: {first['backend']} {first['precision']}", first)
+    add("bf16 + torch.compile (freezing)", pick("torch", "bf16", cores, True))
+    best = min(results, key=lambda r: r["p95_ms"])
+    others = [r for r in results if r is not best and r["precision"] != "fp32"]
     resolutions = [(h, w) for h, w in ((180, 240), (120, 160), (96, 128)) if h * w < size[0] * size[1]]
-    chosen = best_reduced if best_reduced["p95_ms"] < BUDGET_MS else None
+    chosen = best if best["p95_ms"] < BUDGET_MS else None
     tried: list[dict[str, Any]] = []
+    combos = [(best["backend"], best["precision"], best["compiled"])]
+    combos += [(o["backend"], o["precision"], o["compiled"]) for o in others if o["backend"] != best["backend"]][:1]
     for h, w in resolutions:
         if chosen is not None:
             break
-        combos = [(backend, precision)] + [(o["backend"], o["precision"]) for o in others]
-        here = measure_all(cfg, [Setting(b, p, cores, (h, w)) for b, p in combos], size, args, cache)
+        here = measure_all(cfg, [Setting(b, p, cores, (h, w), c) for b, p, c in combos], size, args, cache)
         tried += here
         best_here = min(here, key=lambda r: r["p95_ms"])
-        add(f"resolution {size[0]}x{size[1]} -> {h}x{w} ({best_here['backend']} {best_here['precision']})", best_here)
+        add(f"resolution {size[0]}x{size[1]} -> {h}x{w} ({best_here['setting']})", best_here)
         if best_here["p95_ms"] < BUDGET_MS:
             chosen = best_here
-    return {"budget_ms": BUDGET_MS, "steps": steps, "also_tried": tried + others, "under_budget": chosen}
+    return {"budget_ms": BUDGET_MS, "steps": steps, "also_tried": tried, "under_budget": chosen}
 
 
 def _cpu_name() -> str:

@@ -5,7 +5,10 @@ from the policy's size), one forward pass at batch 1 with z = 0, temporal ensemb
 EE target (A,), same units and frame as the dataset's ``action`` (EE position in m, robot base frame).
 
 Backends: ``torch`` (fp32, or ``precision="bf16"``: body cast to bfloat16 with channels-last convolutions,
-normalisers and action head kept float32; fast on AMX / AVX512-BF16 CPUs; the model passed in is converted),
+normalisers and action head kept float32; fast on AMX / AVX512-BF16 CPUs; the model passed in is converted;
+``compile=True`` adds ``torch.compile`` with Inductor's freezing: weights pre-packed for oneDNN once, BatchNorm
+folded, element-wise ops fused; it compiles for the policy's input shapes at construction, tens of seconds,
+cached by Inductor across processes),
 ``onnx`` (onnxruntime on the exported graph, optionally int8-quantised), ``auto`` (onnx on CPU when
 onnxruntime imports, else torch).
 """
@@ -35,14 +38,18 @@ BACKENDS = ("torch", "onnx", "auto")
 
 
 class _TorchRunner:
-    def __init__(self, model: FilicModel, device: torch.device) -> None:
+    def __init__(self, model: FilicModel, device: torch.device, compile: bool = False) -> None:
         self.model = model.to(device).eval()
         self.device = device
+        self.forward: Any = model.predict
+        if compile:
+            # freezing treats the weights as constants: pre-packed oneDNN weights, folded BatchNorm.
+            self.forward = torch.compile(model.predict, dynamic=False, options={"freezing": True})
 
     def __call__(self, inputs: dict[str, np.ndarray]) -> np.ndarray:
         batch = {k: torch.from_numpy(v).to(self.device) for k, v in inputs.items()}
         with torch.inference_mode():
-            out = self.model.predict(batch)
+            out = self.forward(batch)
         return out.float().cpu().numpy()[0]
 
 
@@ -77,6 +84,7 @@ class FilicPolicy:
         quantize: bool = False,
         cache_dir: Path | None = None,
         ensemble: bool = True,
+        compile: bool = False,
     ) -> None:
         if backend not in BACKENDS:
             raise FilicError(f"unknown backend {backend!r} (choose from {', '.join(BACKENDS)})")
@@ -97,9 +105,29 @@ class FilicPolicy:
         else:
             if precision == "bf16":
                 model.for_inference(torch.bfloat16, channels_last=dev.type == "cpu")
-            self._run = _TorchRunner(model, dev)
+            self._run = _TorchRunner(model, dev, compile=compile)
+        self.compiled = compile and backend == "torch"
         self.ensembler = TemporalEnsembler(self.config.chunk_size, self.config.temporal_ensemble_coeff)
         self.ensemble = ensemble
+        if self.compiled:
+            self._compile_now()
+
+    def _compile_now(self) -> None:
+        """Compile for this policy's input shapes now, so that no 25 Hz tick pays for it."""
+        cfg = self.config
+        h, w = cfg.image_size
+        dummy = {
+            "images": np.zeros((1, len(cfg.camera_keys), 3, h, w), np.uint8),
+            "state": np.zeros((1, cfg.state_dim), np.float32),
+        }
+        if cfg.cue_key is not None:
+            dummy["cue"] = np.zeros((1, cfg.cue_dim), np.float32)
+        log.info("compiling the %s policy with torch.compile (tens of seconds, once per process)", cfg.preset)
+        try:
+            self._run(dummy)
+        except Exception as exc:  # Inductor needs a working C++ compiler; say so in one line
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise FilicError(f"torch.compile failed ({first}); run without compile or install a C++ compiler") from exc
 
     # ---- construction -------------------------------------------------------------------------------------
     @classmethod
