@@ -99,7 +99,8 @@ def _bar_chart(path: Path, results: dict[str, dict[str, Any]], title: str) -> No
 
 def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dict[str, dict[str, float]],
                  header: str, runs: dict[str, dict[str, Any]],
-                 ensembled: dict[str, dict[str, Any]] | None = None) -> Path:
+                 ensembled: dict[str, dict[str, Any]] | None = None,
+                 leakage: dict[str, list[float]] | None = None) -> Path:
     """``report.md``: our table beside the paper's, intervals, tests, training figures."""
     lines = [f"# Table II in simulation\n\n{header}\n",
              "| proprioceptive input | ours: success (95% Wilson CI) | successes | paper | mean time (s) | "
@@ -127,6 +128,8 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
     for name, c in comparisons.items():
         lines.append(f"| {name} | {100 * c['difference']:+.1f} | {100 * c['ci95_low']:+.1f} to "
                      f"{100 * c['ci95_high']:+.1f} | {c['fisher_p']:.3f} |")
+    if leakage:
+        lines += _leakage_lines(leakage)
     lines += ["", "## Training", "", "| variant | steps | final train loss | final val loss | minutes |",
               "|---|---|---|---|---|"]
     for v, m in runs.items():
@@ -139,38 +142,121 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
     return path
 
 
+def cue_leakage(dataset: Path, seed: int = 0) -> dict[str, list[float]]:
+    """How much of the commanded lead (action - state, m, world) each cue reveals: held-out R^2 (per axis x, y, z)
+    of a linear least-squares fit from the state alone, state + joint torque, state + estimated force.
+
+    Under impedance control the measured joint torque holds K (q_hat - q), i.e. the previous command's lead over
+    the arm: a policy given it can copy its own last action (the "copycat" shortcut of behaviour cloning with
+    proprioceptive history), which a high R^2 here exposes before any training."""
+    import numpy as np
+
+    from filic.data.lerobot import LeRobotDataset
+
+    ds = LeRobotDataset.open(dataset)
+    cols: dict[str, list[np.ndarray]] = {"observation.state": [], "observation.effort": [], "observation.wrench": [],
+                                         "action": []}
+    for i in range(ds.num_episodes):
+        ep = ds.episode(i)
+        for key in cols:
+            cols[key].append(np.asarray(ep[key], dtype=np.float64))
+    state, effort, wrench, action = (np.concatenate(cols[k]) for k in cols)
+    lead = action[:, :3] - state[:, :3]
+    return {
+        "pos": heldout_r2(state, lead, seed),
+        "pos_jt": heldout_r2(np.c_[state, effort], lead, seed),
+        "pos_ef": heldout_r2(np.c_[state, wrench[:, :3]], lead, seed),
+    }
+
+
+def heldout_r2(x: Any, y: Any, seed: int = 0) -> list[float]:
+    """R^2 per column of y on a random held-out fifth, of an affine least-squares fit y ~ x on the rest."""
+    import numpy as np
+
+    x = np.c_[np.asarray(x, dtype=np.float64), np.ones(len(x))]
+    y = np.asarray(y, dtype=np.float64)
+    order = np.random.default_rng(seed).permutation(len(y))
+    train, test = order[: len(order) * 4 // 5], order[len(order) * 4 // 5:]
+    coef = np.linalg.lstsq(x[train], y[train], rcond=None)[0]
+    resid = y[test] - x[test] @ coef
+    return [round(float(v), 3) for v in 1.0 - resid.var(0) / np.maximum(y[test].var(0), 1e-18)]
+
+
+def _leakage_lines(leak: dict[str, list[float]]) -> list[str]:
+    lines = ["", "## What each cue reveals about the commanded action", "",
+             "Held-out R^2 of a linear fit of the commanded lead (action - state, per axis) from each variant's "
+             "low-dimensional inputs, over every recorded frame (`cue_leakage` in `filic/eval/table2.py`). The "
+             "measured joint torque carries the impedance term K (q_hat - q), the previous command's lead over "
+             "the arm, so a policy can learn to repeat its own last motion (and to stay still when still) instead "
+             "of reading the scene:", "", "| inputs | R^2 x | R^2 y | R^2 z |", "|---|---|---|---|"]
+    for v, vals in leak.items():
+        lines.append(f"| {LABELS[v]} | " + " | ".join(f"{x:.2f}" for x in vals) + " |")
+    return lines
+
+
 def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | None, seed: int, workers: int,
                dataset: Path | None, image_size: str, ensemble_too: bool = True) -> dict[str, Any]:
     t0 = time.perf_counter()
+    previous = _previous_invocations(out / "metrics.json")
+    stage_s: dict[str, float] = {}
+
+    def timed(name: str, fn: Any, *args: Any) -> Any:
+        start = time.perf_counter()
+        value = fn(*args)
+        stage_s[name] = round(time.perf_counter() - start, 1)
+        return value
+
     data_root = dataset if dataset is not None else out / "dataset"
-    collection = ensure_dataset(data_root, demos, seed, workers, image_size)
-    runs = {v: ensure_run(data_root, out / "runs" / v, v, preset, steps, seed) for v in VARIANTS}
+    collection = timed("collect", ensure_dataset, data_root, demos, seed, workers, image_size)
+    runs = {v: timed(f"train {v}", ensure_run, data_root, out / "runs" / v, v, preset, steps, seed) for v in VARIANTS}
     results, ensembled = {}, {}
     for v in VARIANTS:
-        evaluated = ensure_eval(out / "runs" / v, out / "eval" / v, trials, workers)
+        evaluated = timed(f"eval {v}", ensure_eval, out / "runs" / v, out / "eval" / v, trials, workers)
         results[v] = {k: val for k, val in evaluated.items() if k != "per_trial"}
         if ensemble_too:
-            evaluated = ensure_eval(out / "runs" / v, out / "eval_ensemble" / v, trials, workers, "ensemble")
+            evaluated = timed(f"eval {v} (ensembling)", ensure_eval, out / "runs" / v, out / "eval_ensemble" / v,
+                              trials, workers, "ensemble")
             ensembled[v] = {k: val for k, val in evaluated.items() if k != "per_trial"}
     comparisons = {}
     for a, b in (("pos", "pos_jt"), ("pos", "pos_ef"), ("pos_jt", "pos_ef")):
         ra, rb = results[a], results[b]
         comparisons[f"{b} vs {a}"] = compare_rates(ra["successes"], ra["trials"], rb["successes"], rb["trials"])
+    leak = cue_leakage(data_root, seed)
     seconds = time.perf_counter() - t0
+    invocations = previous + [{"seconds": round(seconds, 1), "stages": stage_s}]
+    ran = ", ".join(f"{k} {v / 60:.1f}" for k, v in stage_s.items() if v >= 1.0) or "nothing (all reused)"
+    history = ""
+    if previous:
+        history = " Earlier invocations on this OUT: " + "; ".join(
+            f"{inv['seconds'] / 60:.1f} min" for inv in previous) + "."
     header = (f"{collection.get('episodes')} demonstrations ({collection.get('corrective_episodes')} with "
               f"force-guided corrections, {collection.get('single_shot_episodes')} single-shot; expert success "
               f"{100 * (collection.get('expert_success_rate') or 0):.1f}%), preset `{preset}`, {trials} seeded trials "
               f"per variant (the same seeds for every variant), identical seeds and hyperparameters. "
-              f"Wall time of this invocation: {seconds / 60:.1f} min (stages already finished in OUT are reused; "
-              f"training minutes per variant below).")
+              f"Wall time of this invocation: {seconds / 60:.1f} min (minutes per stage: {ran}; stages already "
+              f"finished in OUT are reused).{history}")
     _bar_chart(out / "table2.png", results, f"Table II in simulation ({preset} preset, {trials} trials each)")
-    write_report(out, results, comparisons, header, runs, ensembled)
+    write_report(out, results, comparisons, header, runs, ensembled, leak)
     metrics: dict[str, Any] = {**results, "demos": collection.get("episodes"), "preset": preset,
                                "comparisons": comparisons, "trials": trials, "seconds": seconds,
+                               "invocations": invocations, "cue_leakage_r2": leak,
                                "paper": PAPER, "execution": "chunk", "with_temporal_ensembling": ensembled}
     write_metrics(out, metrics)
     write_json(out / "runs.json", runs)
     return metrics
+
+
+def _previous_invocations(path: Path) -> list[dict[str, Any]]:
+    """Timing of earlier invocations on the same OUT (so a regenerated report keeps the first full run's time)."""
+    if not path.exists():
+        return []
+    try:
+        done = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return []
+    if isinstance(done.get("invocations"), list):
+        return [inv for inv in done["invocations"] if isinstance(inv, dict) and "seconds" in inv]
+    return [{"seconds": round(float(done["seconds"]), 1), "stages": {}}] if "seconds" in done else []
 
 
 def main(argv: list[str]) -> int:
