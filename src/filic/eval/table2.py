@@ -223,7 +223,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
         comparisons[f"{b} vs {a}"] = compare_rates(ra["successes"], ra["trials"], rb["successes"], rb["trials"])
     leak = cue_leakage(data_root, seed)
     seconds = time.perf_counter() - t0
-    invocations = previous + [{"seconds": round(seconds, 1), "stages": stage_s}]
+    invocations = [*previous, {"seconds": round(seconds, 1), "stages": stage_s}]
     ran = ", ".join(f"{k} {v / 60:.1f}" for k, v in stage_s.items() if v >= 1.0) or "nothing (all reused)"
     history = ""
     if previous:
