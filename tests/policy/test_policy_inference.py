@@ -85,8 +85,9 @@ def test_compiled_torch_backend_matches_eager(tiny_run: Path, tiny_dataset: Path
     eager = FilicPolicy.load(tiny_run, backend="torch")
     compiled = FilicPolicy.load(tiny_run, backend="torch", compile=True)  # compiles in the constructor
     assert compiled.compiled and not eager.compiled
-    for o in _episode_obs(tiny_dataset, 1)[:3]:
-        np.testing.assert_allclose(compiled.predict_chunk(o), eager.predict_chunk(o), atol=1e-5)
+    with torch._dynamo.config.patch(error_on_recompile=True):  # compiled once, for exactly what act() passes
+        for o in _episode_obs(tiny_dataset, 1)[:3]:
+            np.testing.assert_allclose(compiled.predict_chunk(o), eager.predict_chunk(o), atol=1e-5)
 
 
 def test_camera_frames_of_another_size_are_resized(tiny_run: Path, tiny_dataset: Path) -> None:

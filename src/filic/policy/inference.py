@@ -42,15 +42,29 @@ class _TorchRunner:
         self.model = model.to(device).eval()
         self.device = device
         self.forward: Any = model.predict
+        self.compiled = compile
         if compile:
-            # freezing treats the weights as constants: pre-packed oneDNN weights, folded BatchNorm.
-            self.forward = torch.compile(model.predict, dynamic=False, options={"freezing": True})
+            self.forward = torch.compile(model.predict, dynamic=False)
 
     def __call__(self, inputs: dict[str, np.ndarray]) -> np.ndarray:
         batch = {k: torch.from_numpy(v).to(self.device) for k, v in inputs.items()}
-        with torch.inference_mode():
+        with torch.inference_mode(), _freezing(self.compiled):
             out = self.forward(batch)
         return out.float().cpu().numpy()[0]
+
+
+def _freezing(on: bool) -> Any:
+    """Inductor's freezing (weights as constants: pre-packed oneDNN weights, folded BatchNorm) while compiling.
+
+    Set through the config itself: ``torch.compile(options={"freezing": True})`` leaves the weights unpacked
+    (measured with torch 2.15: aten::addmm instead of mkldnn::_linear_pointwise, 1.5x slower at batch 1)."""
+    import contextlib
+
+    if not on:
+        return contextlib.nullcontext()
+    from torch._inductor import config as inductor_config
+
+    return inductor_config.patch(freezing=True)
 
 
 class _OnnxRunner:
@@ -116,13 +130,14 @@ class FilicPolicy:
         """Compile for this policy's input shapes now, so that no 25 Hz tick pays for it."""
         cfg = self.config
         h, w = cfg.image_size
-        dummy = {
-            "images": np.zeros((1, len(cfg.camera_keys), 3, h, w), np.uint8),
-            "state": np.zeros((1, cfg.state_dim), np.float32),
-        }
+        obs: dict[str, Any] = {key: np.zeros((h, w, 3), np.uint8) for key in cfg.camera_keys}
+        obs[cfg.state_key] = np.zeros(cfg.state_dim)
         if cfg.cue_key is not None:
-            dummy["cue"] = np.zeros((1, cfg.cue_dim), np.float32)
+            obs[cfg.cue_key] = np.zeros(max(cfg.cue_indices) + 1 if cfg.cue_indices else cfg.cue_dim)
+        dummy = self.inputs(obs)  # the very layout (strides included) that act() hands to the compiled graph
         log.info("compiling the %s policy with torch.compile (tens of seconds, once per process)", cfg.preset)
+        with torch.inference_mode():  # one eager pass first: fills the model's position cache, which the
+            self.model.predict({k: torch.from_numpy(v) for k, v in dummy.items()})  # compiled graph guards on
         try:
             self._run(dummy)
         except Exception as exc:  # Inductor needs a working C++ compiler; say so in one line
