@@ -23,3 +23,22 @@ def test_leakage_section_lists_every_variant() -> None:
     lines = _leakage_lines({"pos": [0.6, 0.0, 0.2], "pos_jt": [0.9, 0.9, 0.7], "pos_ef": [0.7, 0.8, 0.4]})
     table = [line for line in lines if line.startswith("| EE position")]
     assert len(table) == 3 and "0.90" in table[1]
+
+
+def _eval(outcomes: list[bool]) -> dict:
+    trials = [{"success": ok, "time_s": 4.0 if ok else None, "peak_force_n": 8.0 if ok else 2.0} for ok in outcomes]
+    return {"per_trial": trials, "successes": sum(outcomes), "trials": len(outcomes)}
+
+
+def test_pooling_several_trainings_sums_trials_and_keeps_each_seed() -> None:
+    from filic.eval.stats import wilson_interval
+    from filic.eval.table2 import pool_evaluations, seed_suffix
+
+    pooled = pool_evaluations([_eval([True] * 50), _eval([True] * 8 + [False] * 42)])
+    assert (pooled["successes"], pooled["trials"]) == (58, 100)
+    assert pooled["success_rate"] == 0.58 and pooled["ci95"] == list(wilson_interval(58, 100))
+    assert pooled["per_seed"] == [{"successes": 50, "trials": 50}, {"successes": 8, "trials": 50}]
+    assert pooled["mean_time_s"] == 4.0 and pooled["peak_force_n_median"] == 8.0
+    single = pool_evaluations([_eval([True, False, False, False])])
+    assert single["success_rate"] == 0.25 and single["peak_force_n_median"] == 2.0
+    assert seed_suffix(0) == "" and seed_suffix(2) == "_seed2"

@@ -72,6 +72,35 @@ def ensure_eval(run: Path, out: Path, trials: int, workers: int, execution: str 
     return metrics
 
 
+def seed_suffix(k: int) -> str:
+    """Folder suffix of the k-th training seed (the first keeps the plain names, as before seeds existed)."""
+    return "" if k == 0 else f"_seed{k}"
+
+
+def pool_evaluations(evals: list[dict[str, Any]]) -> dict[str, Any]:
+    """Pool the trials of several trainings of one variant (each an ``evaluate`` result with ``per_trial``).
+
+    The Wilson interval of the pooled rate treats every trial as independent: it ignores the variance between
+    trainings, which ``per_seed`` shows."""
+    import numpy as np
+
+    from filic.eval.stats import wilson_interval
+
+    trials = [t for e in evals for t in e["per_trial"]]
+    successes = sum(bool(t["success"]) for t in trials)
+    times = [t["time_s"] for t in trials if t["success"] and t.get("time_s") is not None]
+    peaks = [t["peak_force_n"] for t in trials if t.get("peak_force_n") is not None]
+    return {
+        "success_rate": successes / len(trials),
+        "ci95": list(wilson_interval(successes, len(trials))),
+        "trials": len(trials),
+        "successes": successes,
+        "mean_time_s": float(np.mean(times)) if times else None,
+        "peak_force_n_median": float(np.median(peaks)) if peaks else None,
+        "per_seed": [{"successes": e["successes"], "trials": e["trials"]} for e in evals],
+    }
+
+
 def _bar_chart(path: Path, results: dict[str, dict[str, Any]], title: str) -> None:
     import matplotlib
 
@@ -110,8 +139,12 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
         lo, hi = r["ci95"]
         t = "-" if r.get("mean_time_s") is None else f"{r['mean_time_s']:.2f}"
         f = "-" if r.get("peak_force_n_median") is None else f"{r['peak_force_n_median']:.1f}"
+        per_seed = r.get("per_seed") or []
+        counts = f"{r['successes']}/{r['trials']}"
+        if len(per_seed) > 1:
+            counts += " (" + ", ".join(f"{e['successes']}/{e['trials']}" for e in per_seed) + " per seed)"
         lines.append(f"| {LABELS[v]} | {100 * r['success_rate']:.1f}% ({100 * lo:.1f}-{100 * hi:.1f}) | "
-                     f"{r['successes']}/{r['trials']} | {PAPER[v]:.1f}% | {t} | {f} |")
+                     f"{counts} | {PAPER[v]:.1f}% | {t} | {f} |")
     if ensembled:
         lines += ["", "### The same checkpoints with ACT's temporal ensembling", "",
                   "Above, every tick executes the first action of the newest chunk. With temporal ensembling "
@@ -195,7 +228,7 @@ def _leakage_lines(leak: dict[str, list[float]]) -> list[str]:
 
 
 def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | None, seed: int, workers: int,
-               dataset: Path | None, image_size: str, ensemble_too: bool = True) -> dict[str, Any]:
+               dataset: Path | None, image_size: str, ensemble_too: bool = True, seeds: int = 1) -> dict[str, Any]:
     t0 = time.perf_counter()
     previous = _previous_invocations(out / "metrics.json")
     stage_s: dict[str, float] = {}
@@ -208,15 +241,20 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
 
     data_root = dataset if dataset is not None else out / "dataset"
     collection = timed("collect", ensure_dataset, data_root, demos, seed, workers, image_size)
-    runs = {v: timed(f"train {v}", ensure_run, data_root, out / "runs" / v, v, preset, steps, seed) for v in VARIANTS}
+    runs: dict[str, dict[str, Any]] = {}
+    for k in range(seeds):
+        for v in VARIANTS:
+            name = v + seed_suffix(k)
+            runs[name] = timed(f"train {name}", ensure_run, data_root, out / "runs" / name, v, preset, steps, seed + k)
     results, ensembled = {}, {}
     for v in VARIANTS:
-        evaluated = timed(f"eval {v}", ensure_eval, out / "runs" / v, out / "eval" / v, trials, workers)
-        results[v] = {k: val for k, val in evaluated.items() if k != "per_trial"}
+        names = [v + seed_suffix(k) for k in range(seeds)]
+        evals = [timed(f"eval {n}", ensure_eval, out / "runs" / n, out / "eval" / n, trials, workers) for n in names]
+        results[v] = pool_evaluations(evals)
         if ensemble_too:
-            evaluated = timed(f"eval {v} (ensembling)", ensure_eval, out / "runs" / v, out / "eval_ensemble" / v,
-                              trials, workers, "ensemble")
-            ensembled[v] = {k: val for k, val in evaluated.items() if k != "per_trial"}
+            evals = [timed(f"eval {n} (ensembling)", ensure_eval, out / "runs" / n, out / "eval_ensemble" / n,
+                           trials, workers, "ensemble") for n in names]
+            ensembled[v] = pool_evaluations(evals)
     comparisons = {}
     for a, b in (("pos", "pos_jt"), ("pos", "pos_ef"), ("pos_jt", "pos_ef")):
         ra, rb = results[a], results[b]
@@ -232,13 +270,14 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
     header = (f"{collection.get('episodes')} demonstrations ({collection.get('corrective_episodes')} with "
               f"force-guided corrections, {collection.get('single_shot_episodes')} single-shot; expert success "
               f"{100 * (collection.get('expert_success_rate') or 0):.1f}%), preset `{preset}`, {trials} seeded trials "
-              f"per variant (the same seeds for every variant), identical seeds and hyperparameters. "
+              f"per training (the same trial seeds for every variant), identical seeds and hyperparameters, "
+              f"{seeds} training seed(s) per variant{' (trials pooled over the seeds)' if seeds > 1 else ''}. "
               f"Wall time of this invocation: {seconds / 60:.1f} min (minutes per stage: {ran}; stages already "
               f"finished in OUT are reused).{history}")
     _bar_chart(out / "table2.png", results, f"Table II in simulation ({preset} preset, {trials} trials each)")
     write_report(out, results, comparisons, header, runs, ensembled, leak)
     metrics: dict[str, Any] = {**results, "demos": collection.get("episodes"), "preset": preset,
-                               "comparisons": comparisons, "trials": trials, "seconds": seconds,
+                               "comparisons": comparisons, "trials": trials, "seeds": seeds, "seconds": seconds,
                                "invocations": invocations, "cue_leakage_r2": leak,
                                "paper": PAPER, "execution": "chunk", "with_temporal_ensembling": ensembled}
     write_metrics(out, metrics)
@@ -271,15 +310,18 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--dataset", default=None, help="use this dataset instead of collecting one")
     parser.add_argument("--image-size", default=None, help="camera HxW of a collected dataset (preset default)")
+    parser.add_argument("--seeds", type=int, default=1,
+                        help="training seeds per variant (seed, seed+1, ...); their trials are pooled")
     parser.add_argument("--no-ensemble-eval", action="store_true",
                         help="skip the second evaluation with ACT's temporal ensembling")
     args = parser.parse_args(argv)
-    if args.demos < 3 or args.trials < 1:
-        raise FilicError("--demos must be at least 3 and --trials at least 1")
+    if args.demos < 3 or args.trials < 1 or args.seeds < 1:
+        raise FilicError("--demos must be at least 3, --trials and --seeds at least 1")
     image_size = args.image_size or ("240x320" if args.preset == "paper" else "96x128")
     out = prepare_out(args.out)
     m = run_table2(out, args.preset, args.demos, args.trials, args.steps, args.seed, args.workers,
-                   Path(args.dataset) if args.dataset else None, image_size, not args.no_ensemble_eval)
+                   Path(args.dataset) if args.dataset else None, image_size, not args.no_ensemble_eval,
+                   args.seeds)
     summary("table2: " + ", ".join(f"{v} {100 * m[v]['success_rate']:.0f}%" for v in VARIANTS)
             + f" (paper 68/80/90%) in {m['seconds'] / 60:.1f} min -> {out}/report.md")
     return 0

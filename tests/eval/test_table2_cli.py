@@ -1,0 +1,32 @@
+"""``filic experiment table2`` end to end at toy size: two training seeds per variant, pooled trials."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from filic.cli import main as cli_main
+
+
+def test_table2_with_two_seeds_trains_each_variant_twice_and_pools(tmp_path: Path) -> None:
+    out = tmp_path / "t2"
+    argv = ["experiment", "table2", "--out", str(out), "--demos", "3", "--trials", "1", "--steps", "2",
+            "--seeds", "2", "--workers", "1", "--no-ensemble-eval"]
+    assert cli_main(argv) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["seeds"] == 2
+    for v in ("pos", "pos_jt", "pos_ef"):
+        assert m[v]["trials"] == 2 and len(m[v]["per_seed"]) == 2
+        for name, seed in ((v, 0), (f"{v}_seed1", 1)):
+            state = json.loads((out / "runs" / name / "checkpoints" / "step_000002" / "train_state.json").read_text())
+            assert state["seed"] == seed
+    report = (out / "report.md").read_text()
+    assert "per seed" in report and "What each cue reveals" in report
+    assert len(m["invocations"]) == 1
+
+
+def test_table2_rejects_zero_seeds(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli_main(["experiment", "table2", "--out", str(tmp_path / "x"), "--seeds", "0"]) == 2
+    assert "--seeds" in capsys.readouterr().err
