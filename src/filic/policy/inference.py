@@ -42,26 +42,22 @@ class _TorchRunner:
         self.model = model.to(device).eval()
         self.device = device
         self.forward: Any = model.predict
-        self.compiled = compile
         if compile:
             self.forward = torch.compile(model.predict, dynamic=False)
 
     def __call__(self, inputs: dict[str, np.ndarray]) -> np.ndarray:
         batch = {k: torch.from_numpy(v).to(self.device) for k, v in inputs.items()}
-        with torch.inference_mode(), _freezing(self.compiled):
+        with torch.inference_mode():
             out = self.forward(batch)
         return out.float().cpu().numpy()[0]
 
 
-def _freezing(on: bool) -> Any:
-    """Inductor's freezing (weights as constants: pre-packed oneDNN weights, folded BatchNorm) while compiling.
+def _freezing() -> Any:
+    """Inductor's freezing (weights as constants: pre-packed oneDNN weights, folded BatchNorm), read when a graph
+    is compiled; so only the compiling call needs it (patching it on every tick cost 24 us).
 
     Set through the config itself: ``torch.compile(options={"freezing": True})`` leaves the weights unpacked
     (measured with torch 2.15: aten::addmm instead of mkldnn::_linear_pointwise, 1.5x slower at batch 1)."""
-    import contextlib
-
-    if not on:
-        return contextlib.nullcontext()
     from torch._inductor import config as inductor_config
 
     return inductor_config.patch(freezing=True)
@@ -139,7 +135,8 @@ class FilicPolicy:
         with torch.inference_mode():  # one eager pass first: fills the model's position cache, which the
             self.model.predict({k: torch.from_numpy(v) for k, v in dummy.items()})  # compiled graph guards on
         try:
-            self._run(dummy)
+            with _freezing():  # the only compilation: act() passes this very layout (tested, no recompiles)
+                self._run(dummy)
         except Exception as exc:  # Inductor needs a working C++ compiler; say so in one line
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise FilicError(f"torch.compile failed ({first}); run without compile or install a C++ compiler") from exc
