@@ -116,6 +116,22 @@ def _save_strip(path: Path, frames: list[np.ndarray], title: str) -> None:
     plt.close(fig)
 
 
+def summarize_trials(per_trial: list[dict[str, Any]]) -> dict[str, Any]:
+    """The contract's figures of a list of trial results: success rate, Wilson 95 % interval, trials, successes,
+    mean time to insert (s, successful trials), median peak true contact force (N)."""
+    successes = sum(bool(r["success"]) for r in per_trial)
+    times = [r["time_s"] for r in per_trial if r["success"]]
+    peaks = [r["peak_force_n"] for r in per_trial]
+    return {
+        "success_rate": successes / len(per_trial),
+        "ci95": list(wilson_interval(successes, len(per_trial))),
+        "trials": len(per_trial),
+        "successes": successes,
+        "mean_time_s": float(np.mean(times)) if times else None,
+        "peak_force_n_median": float(np.median(peaks)) if peaks else None,
+    }
+
+
 def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, seed: int = EVAL_SEED,
              profile: str = "default", backend: str = "auto", max_strips: int = 10,
              execution: str = "chunk") -> dict[str, Any]:
@@ -148,17 +164,9 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
             _save_strip(fail_dir / f"trial_{r['trial']:03d}.png", strip,
                         f"trial {r['trial']} (seed {r['seed']}) failed: top eye_side, bottom eye_arm")
             kept += 1
-    successes = sum(r["success"] for r in results)
-    times = [r["time_s"] for r in results if r["success"]]
-    peaks = [r["peak_force_n"] for r in results]
     return {
         "checkpoint": checkpoint,
-        "success_rate": successes / trials,
-        "ci95": list(wilson_interval(successes, trials)),
-        "trials": trials,
-        "successes": successes,
-        "mean_time_s": float(np.mean(times)) if times else None,
-        "peak_force_n_median": float(np.median(peaks)) if peaks else None,
+        **summarize_trials(results),
         "seed": seed,
         "profile": profile,
         "workers": workers,

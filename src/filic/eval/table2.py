@@ -82,21 +82,10 @@ def pool_evaluations(evals: list[dict[str, Any]]) -> dict[str, Any]:
 
     The Wilson interval of the pooled rate treats every trial as independent: it ignores the variance between
     trainings, which ``per_seed`` shows."""
-    import numpy as np
+    from filic.eval.rollout import summarize_trials
 
-    from filic.eval.stats import wilson_interval
-
-    trials = [t for e in evals for t in e["per_trial"]]
-    successes = sum(bool(t["success"]) for t in trials)
-    times = [t["time_s"] for t in trials if t["success"] and t.get("time_s") is not None]
-    peaks = [t["peak_force_n"] for t in trials if t.get("peak_force_n") is not None]
     return {
-        "success_rate": successes / len(trials),
-        "ci95": list(wilson_interval(successes, len(trials))),
-        "trials": len(trials),
-        "successes": successes,
-        "mean_time_s": float(np.mean(times)) if times else None,
-        "peak_force_n_median": float(np.median(peaks)) if peaks else None,
+        **summarize_trials([t for e in evals for t in e["per_trial"]]),
         "per_seed": [{"successes": e["successes"], "trials": e["trials"]} for e in evals],
     }
 
@@ -126,6 +115,11 @@ def _bar_chart(path: Path, results: dict[str, dict[str, Any]], title: str) -> No
     plt.close(fig)
 
 
+def _rate_cell(r: dict[str, Any]) -> str:
+    lo, hi = r["ci95"]
+    return f"{100 * r['success_rate']:.1f}% ({100 * lo:.1f}-{100 * hi:.1f})"
+
+
 def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dict[str, dict[str, float]],
                  header: str, runs: dict[str, dict[str, Any]],
                  ensembled: dict[str, dict[str, Any]] | None = None,
@@ -136,15 +130,13 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
              "median peak force (N) |",
              "|---|---|---|---|---|---|"]
     for v, r in results.items():
-        lo, hi = r["ci95"]
         t = "-" if r.get("mean_time_s") is None else f"{r['mean_time_s']:.2f}"
         f = "-" if r.get("peak_force_n_median") is None else f"{r['peak_force_n_median']:.1f}"
         per_seed = r.get("per_seed") or []
         counts = f"{r['successes']}/{r['trials']}"
         if len(per_seed) > 1:
             counts += " (" + ", ".join(f"{e['successes']}/{e['trials']}" for e in per_seed) + " per seed)"
-        lines.append(f"| {LABELS[v]} | {100 * r['success_rate']:.1f}% ({100 * lo:.1f}-{100 * hi:.1f}) | "
-                     f"{counts} | {PAPER[v]:.1f}% | {t} | {f} |")
+        lines.append(f"| {LABELS[v]} | {_rate_cell(r)} | {counts} | {PAPER[v]:.1f}% | {t} | {f} |")
     if ensembled:
         lines += ["", "### The same checkpoints with ACT's temporal ensembling", "",
                   "Above, every tick executes the first action of the newest chunk. With temporal ensembling "
@@ -153,9 +145,7 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
                   "| proprioceptive input | success with ensembling (95% CI) | successes | paper |",
                   "|---|---|---|---|"]
         for v, r in ensembled.items():
-            lo, hi = r["ci95"]
-            lines.append(f"| {LABELS[v]} | {100 * r['success_rate']:.1f}% ({100 * lo:.1f}-{100 * hi:.1f}) | "
-                         f"{r['successes']}/{r['trials']} | {PAPER[v]:.1f}% |")
+            lines.append(f"| {LABELS[v]} | {_rate_cell(r)} | {r['successes']}/{r['trials']} | {PAPER[v]:.1f}% |")
     lines += ["", "## Differences between variants", "",
               "| comparison | difference (pp) | 95% CI (Newcombe) | Fisher exact p |", "|---|---|---|---|"]
     for name, c in comparisons.items():
