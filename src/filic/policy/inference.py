@@ -132,8 +132,6 @@ class FilicPolicy:
             obs[cfg.cue_key] = np.zeros(max(cfg.cue_indices) + 1 if cfg.cue_indices else cfg.cue_dim)
         dummy = self.inputs(obs)  # the very layout (strides included) that act() hands to the compiled graph
         log.info("compiling the %s policy with torch.compile (tens of seconds, once per process)", cfg.preset)
-        with torch.inference_mode():  # one eager pass first: fills the model's position cache, which the
-            self.model.predict({k: torch.from_numpy(v) for k, v in dummy.items()})  # compiled graph guards on
         try:
             with _freezing():  # the only compilation: act() passes this very layout (tested, no recompiles)
                 self._run(dummy)

@@ -23,7 +23,7 @@ from typing import NamedTuple
 import torch
 from torch import nn
 
-from filic.policy.backbone import build_trunk, resolve_backbone
+from filic.policy.backbone import build_trunk, feature_size, resolve_backbone
 from filic.policy.configuration_filic import FilicConfig
 from filic.policy.fusion import ContactFusion
 from filic.policy.normalize import ImageNormalizer, Normalizer
@@ -92,7 +92,10 @@ class FilicModel(nn.Module):
         self.state_norm = Normalizer(cfg.state_dim)
         self.cue_norm = Normalizer(cfg.cue_dim) if has_cue else None
         self.action_norm = Normalizer(cfg.action_dim)
-        self._pos_cache: dict[tuple[int, int], torch.Tensor] = {}
+        # filled here for the configured image size, so that forward passes only read it (a compiled graph guards
+        # on this dict: filling it during the first call would force a recompilation on the second)
+        fh, fw = (feature_size(s, cfg.backbone_last_stage) for s in cfg.image_size)
+        self._pos_cache: dict[tuple[int, int], torch.Tensor] = {(fh, fw): sine_2d(fh, fw, d)}
         self._channels_last = False
 
     @property
