@@ -122,6 +122,10 @@ def test_resume_equals_uninterrupted_run(tiny_dataset: Path, tmp_path: Path) -> 
     assert a.keys() == b.keys()
     for k in a:
         assert (a[k] - b[k]).abs().max().item() <= 1e-6, k
+    ta = load_file(str(tmp_path / "a/checkpoints/step_000012/train_weights.safetensors"))  # the cpu preset has EMA
+    tb = load_file(str(tmp_path / "b/checkpoints/step_000012/train_weights.safetensors"))
+    assert all((ta[k] - tb[k]).abs().max().item() <= 1e-6 for k in ta)
+    assert any((ta[k] - a[k]).abs().max().item() > 1e-6 for k in ta)  # served weights are the average
     oa = load_file(str(tmp_path / "a/checkpoints/step_000012/optimizer.safetensors"))
     ob = load_file(str(tmp_path / "b/checkpoints/step_000012/optimizer.safetensors"))
     assert all((oa[k] - ob[k]).abs().max().item() <= 1e-6 for k in oa)

@@ -1,6 +1,9 @@
 """Checkpoints: ``RUN/checkpoints/step_XXXXXX/{model.safetensors, config.json, optimizer.safetensors,
 train_state.json}`` and ``RUN/checkpoints/last`` (a text file naming the newest step folder).
 
+``model.safetensors`` holds the weights inference uses: the exponential moving average when the config has
+``ema_decay > 0``, and then the optimiser's own weights go to ``train_weights.safetensors`` for ``--resume``.
+
 No pickle: weights and optimizer tensors are safetensors, everything else JSON. A checkpoint is written into
 ``step_XXXXXX.tmp`` and renamed, then ``last`` is replaced atomically, so a crash never leaves a half checkpoint
 behind the pointer. Every problem a user can cause (missing or truncated file, config not matching the weights,
@@ -28,6 +31,7 @@ MODEL_FILE = "model.safetensors"
 CONFIG_FILE = "config.json"
 OPTIMIZER_FILE = "optimizer.safetensors"
 STATE_FILE = "train_state.json"
+TRAIN_WEIGHTS_FILE = "train_weights.safetensors"
 LAST = "last"
 
 
@@ -36,17 +40,29 @@ def step_name(step: int) -> str:
 
 
 def save_checkpoint(
-    run: Path, step: int, model: FilicModel, optimizer: torch.optim.Optimizer | None, train_state: dict[str, Any]
+    run: Path,
+    step: int,
+    model: FilicModel,
+    optimizer: torch.optim.Optimizer | None,
+    train_state: dict[str, Any],
+    served: dict[str, torch.Tensor] | None = None,
 ) -> Path:
-    """Write a complete checkpoint for ``step`` and point ``last`` at it; returns its folder."""
+    """Write a complete checkpoint for ``step`` and point ``last`` at it; returns its folder.
+
+    ``served``: the state dict inference should use (the EMA weights) when it is not ``model``'s own; the
+    model's own weights are then kept in ``train_weights.safetensors`` for resuming.
+    """
     root = Path(run) / "checkpoints"
     root.mkdir(parents=True, exist_ok=True)
     final = root / step_name(step)
     tmp = root / (step_name(step) + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
-    state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
-    save_file(state, str(tmp / MODEL_FILE), metadata={"format": "pt"})
+    own = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    if served is not None:
+        save_file(own, str(tmp / TRAIN_WEIGHTS_FILE), metadata={"format": "pt"})
+        own = {k: v.detach().cpu().contiguous() for k, v in served.items()}
+    save_file(own, str(tmp / MODEL_FILE), metadata={"format": "pt"})
     write_json(tmp / CONFIG_FILE, model.config.to_dict())
     if optimizer is not None:
         tensors, meta = _flatten_optimizer(optimizer.state_dict())
@@ -123,6 +139,22 @@ def load_model(path: str | os.PathLike[str]) -> FilicModel:
         raise FilicError(f"config of {step_dir} does not match its weights: {'; '.join(parts)}")
     model.load_state_dict(state, strict=True)
     return model.eval()
+
+
+def load_train_weights(step_dir: Path, model: FilicModel) -> dict[str, torch.Tensor] | None:
+    """For resuming: put the optimiser's weights into ``model`` when the checkpoint serves EMA weights.
+
+    Returns the served (EMA) state dict in that case, None when the checkpoint has only one set of weights.
+    """
+    path = step_dir / TRAIN_WEIGHTS_FILE
+    if not path.exists():
+        return None
+    served = {k: v.clone() for k, v in model.state_dict().items()}
+    state = _load_tensors(path)
+    if set(state) != set(served):
+        raise FilicError(f"{path} does not match the checkpoint's model weights")
+    model.load_state_dict(state, strict=True)
+    return served
 
 
 def load_optimizer(step_dir: Path, optimizer: torch.optim.Optimizer) -> None:

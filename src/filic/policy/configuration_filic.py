@@ -90,6 +90,7 @@ class FilicConfig:
     batch_size: int = 16
     steps: int = 100_000
     grad_clip_norm: float | None = 10.0
+    ema_decay: float = 0.0  # > 0: checkpoints serve an exponential moving average of the weights (policy/ema.py)
     # normalisation and inference
     std_min: float = 1e-2
     temporal_ensemble_coeff: float = 0.01
@@ -123,6 +124,7 @@ class FilicConfig:
             (self.hidden_dim % self.n_heads == 0 and self.hidden_dim % self.fusion_heads == 0, "hidden_dim/heads"),
             (self.hidden_dim % 4 == 0 and self.backbone_width % 16 == 0, "hidden_dim/backbone_width"),
             (self.chunk_size >= 1 and len(self.camera_keys) >= 1, "chunk_size/camera_keys"),
+            (0.0 <= self.ema_decay < 1.0, "ema_decay"),
         ]
         bad = [name for ok, name in checks if not ok]
         if bad:
@@ -175,6 +177,7 @@ _CPU: dict[str, Any] = {
     "lr": 2e-4,
     "batch_size": 32,
     "steps": 3500,
+    "ema_decay": 0.999,
 }
 
 

@@ -31,6 +31,7 @@ from filic.policy import checkpoint as ckpt
 from filic.policy.configuration_filic import PRESETS, VARIANT_CUE_KEYS, FilicConfig, make_config
 from filic.policy.dataset import ChunkDataset, StepBatchSampler, check_features, config_for_dataset, split_episodes
 from filic.policy.distributed import DistContext
+from filic.policy.ema import WeightEMA
 from filic.policy.modeling_filic import FilicModel, count_parameters
 
 log = logging.getLogger(__name__)
@@ -233,6 +234,7 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
         cfg = ckpt.load_config(step_dir)
         _check_resume_args(args, cfg)
         model = ckpt.load_model(step_dir).train()
+        served = ckpt.load_train_weights(step_dir, model)
         state = ckpt.load_train_state(step_dir)
         check_features(cfg, ds.features)
         seed = int(state.get("seed", args.seed))
@@ -246,6 +248,7 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
         model = FilicModel(cfg)
         cfg = model.config
         _set_stats(model, ds)
+        served = None
     steps = args.steps if args.steps is not None else cfg.steps
     if steps < 1 or args.log_every < 1:
         raise FilicError("--steps and --log-every must be positive")
@@ -286,6 +289,9 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
 
     model.to(ctx.device)
     core = model
+    ema = WeightEMA(model, cfg.ema_decay, updates=start) if cfg.ema_decay > 0 else None
+    if ema is not None and served is not None:
+        ema.load({k: v.to(ctx.device) for k, v in served.items()})
     net: torch.nn.Module = (
         DistributedDataParallel(model, device_ids=[ctx.device.index] if ctx.device.type == "cuda" else None)
         if ctx.world > 1
@@ -325,6 +331,8 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
         if cfg.grad_clip_norm:
             torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip_norm)
         optimizer.step()
+        if ema is not None:
+            ema.update(model)
         values = ctx.mean(torch.stack([losses["loss"].detach(), losses["l1"].detach(), losses["kl"].detach()]))
         if not math.isfinite(float(values[0])):
             raise FilicError(f"training diverged at step {step + 1} (loss is {float(values[0])}); lower --lr")
@@ -349,18 +357,19 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
         if done % log_every == 0:
             window = []
         if args.val_every and done % args.val_every == 0 and done != steps:
-            last_val = _validate(ctx, core, val_loader, run, done)
+            last_val = _validate(ctx, core, val_loader, run, done, ema)
         if done % args.save_every == 0 and done != steps:
             train_state["log_window"] = [w.tolist() for w in window]
             _save(
-                ctx, run, done, core, optimizer, train_state, recent, total_before + time.perf_counter() - t0, last_val
+                ctx, run, done, core, optimizer, train_state, recent, total_before + time.perf_counter() - t0, last_val,
+                ema,
             )
     seconds = time.perf_counter() - t0
     done = steps if steps > start else start
     if steps > start:
-        last_val = _validate(ctx, core, val_loader, run, done)
+        last_val = _validate(ctx, core, val_loader, run, done, ema)
         train_state["log_window"] = [w.tolist() for w in window]
-        path = _save(ctx, run, done, core, optimizer, train_state, recent, total_before + seconds, last_val)
+        path = _save(ctx, run, done, core, optimizer, train_state, recent, total_before + seconds, last_val, ema)
     else:
         path = ckpt.resolve(run)
     if not ctx.is_main:
@@ -399,10 +408,17 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
     return 0
 
 
-def _validate(ctx: DistContext, core: FilicModel, loader: DataLoader | None, run: Path, step: int) -> dict[str, float]:
+def _validate(
+    ctx: DistContext, core: FilicModel, loader: DataLoader | None, run: Path, step: int, ema: WeightEMA | None
+) -> dict[str, float]:
+    """Validation of the weights a checkpoint serves (the EMA weights when there is an EMA)."""
     result: dict[str, float] = {}
     if ctx.is_main and loader is not None:
-        result = evaluate(core, iter(loader), ctx.device)
+        if ema is None:
+            result = evaluate(core, iter(loader), ctx.device)
+        else:
+            with ema.applied(core):
+                result = evaluate(core, iter(loader), ctx.device)
         _append_log(run / "log.jsonl", {"step": step, **result})
     ctx.barrier()
     return result
@@ -418,10 +434,12 @@ def _save(
     recent: list[float],
     seconds: float,
     last_val: dict[str, float],
+    ema: WeightEMA | None,
 ) -> Path:
     path = run / "checkpoints" / ckpt.step_name(step)
     if ctx.is_main:
         extra = {**train_state, "recent_losses": recent, "train_seconds": round(seconds, 3), "last_val": last_val}
-        path = ckpt.save_checkpoint(run, step, core, optimizer, extra)
+        served = ema.state_dict(core) if ema is not None else None
+        path = ckpt.save_checkpoint(run, step, core, optimizer, extra, served)
     ctx.barrier()
     return path
