@@ -7,11 +7,11 @@ from pathlib import Path
 import pytest
 import torch
 from safetensors.torch import load_file
+from tests.policy.policy_fixtures import tiny_set_args
 
 from filic.policy import checkpoint as ckpt
 from filic.policy import train
 from filic.policy.ema import WeightEMA
-from tests.policy.policy_fixtures import tiny_set_args
 
 
 def test_update_follows_the_warmed_up_decay() -> None:
