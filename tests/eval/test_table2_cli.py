@@ -23,7 +23,7 @@ def test_table2_with_two_seeds_trains_each_variant_twice_and_pools(tmp_path: Pat
             state = json.loads((out / "runs" / name / "checkpoints" / "step_000002" / "train_state.json").read_text())
             assert state["seed"] == seed
     report = (out / "report.md").read_text()
-    assert "per seed" in report and "What each cue reveals" in report
+    assert "per seed" in report and "What each cue reveals" in report and "| weight EMA decay |" in report
     assert len(m["invocations"]) == 1
 
 

@@ -153,11 +153,15 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
                      f"{100 * c['ci95_high']:+.1f} | {c['fisher_p']:.3f} |")
     if leakage:
         lines += _leakage_lines(leakage)
-    lines += ["", "## Training", "", "| variant | steps | final train loss | final val loss | minutes |",
-              "|---|---|---|---|---|"]
+    lines += ["", "## Training", "",
+              "Served weights: the checkpoint's exponential moving average of the weights when the EMA decay is "
+              "above 0 (`filic/policy/ema.py`), else the last optimiser step's. Validation scores the served weights.",
+              "", "| variant | steps | weight EMA decay | final train loss | final val loss | minutes |",
+              "|---|---|---|---|---|---|"]
     for v, m in runs.items():
         minutes = m.get("total_train_seconds", m.get("seconds", 0)) / 60
-        lines.append(f"| {v} | {m.get('steps')} | {m.get('final_train_loss', float('nan')):.4f} | "
+        ema = m.get("ema_decay") or 0.0
+        lines.append(f"| {v} | {m.get('steps')} | {ema:g} | {m.get('final_train_loss', float('nan')):.4f} | "
                      f"{m.get('final_val_loss', float('nan')):.4f} | {minutes:.1f} |")
     lines += ["", "![Table II](table2.png)", ""]
     path = out / "report.md"

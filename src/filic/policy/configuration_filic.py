@@ -17,8 +17,11 @@ Presets:
   so the default 3500 steps of batch 32 take 12-17 minutes): images 96x128, the ResNet18 layout at quarter width
   (16-32-64-128 channels, all four stages, stride 32 -> 3x4 tokens per camera), hidden 128, 4 heads,
   feed-forward 512, 2 encoder / 2 decoder / 2 CVAE-encoder layers, chunk 25, beta 10, dropout 0.1, batch 32,
-  lr 2e-4. The visual trunk is most of the cost; fewer tokens (layer4 rather than layer3) keep the
-  Transformer cheap. Everything else (fusion, CVAE, loss, ensembling) is the same code path.
+  lr 2e-4, checkpoints serving an exponential moving average of the weights (decay 0.999; ``policy/ema.py``:
+  the last weights of a constant-lr run scored 4/20 insertions where the same run's step-3000 weights scored
+  14/20). The visual trunk is most of the cost; fewer tokens (layer4 rather than layer3) keep the
+  Transformer cheap. Everything else (fusion, CVAE, loss, ensembling) is the same code path. ``paper`` keeps
+  Table I (no EMA); ``--set ema_decay=0.999`` adds it.
 
 Backbone weights: ImageNet weights are used only if already in the torch hub cache (never downloaded) and only
 for the full-width ResNet18; otherwise the backbone starts from random init. With ImageNet weights the batch norm

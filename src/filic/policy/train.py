@@ -389,6 +389,7 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
         "params": count_parameters(core),
         "batch_size": cfg.batch_size,
         "lr": cfg.lr,
+        "ema_decay": cfg.ema_decay,
         "world_size": ctx.world,
         "device": str(ctx.device),
         "backbone_weights": cfg.backbone_weights,
