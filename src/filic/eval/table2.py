@@ -47,14 +47,23 @@ def ensure_run(dataset: Path, run: Path, variant: str, preset: str, steps: int |
     if metrics_path.exists():
         done = json.loads(metrics_path.read_text())
         if steps is None or done.get("steps") == steps:
-            return done
+            return _with_ema(run, done)
     args = ["--dataset", str(dataset), "--variant", variant, "--preset", preset, "--out", str(run), "--seed", str(seed)]
     if steps is not None:
         args += ["--steps", str(steps)]
     if (run / "checkpoints").exists():
         args.append("--resume")
     train_main(args + (extra or []))
-    return json.loads(metrics_path.read_text())
+    return _with_ema(run, json.loads(metrics_path.read_text()))
+
+
+def _with_ema(run: Path, metrics: dict[str, Any]) -> dict[str, Any]:
+    """The run's metrics with ``ema_decay`` (runs trained before it was logged: from the checkpoint config)."""
+    if "ema_decay" not in metrics:
+        from filic.policy import checkpoint as ckpt
+
+        metrics = {**metrics, "ema_decay": ckpt.load_config(ckpt.resolve(run)).ema_decay}
+    return metrics
 
 
 def ensure_eval(run: Path, out: Path, trials: int, workers: int, execution: str = "chunk") -> dict[str, Any]:
