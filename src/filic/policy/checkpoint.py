@@ -58,11 +58,13 @@ def save_checkpoint(
     tmp = root / (step_name(step) + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
-    own = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    def cpu(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        return {k: v.detach().cpu().contiguous() for k, v in state.items()}
+
     if served is not None:
-        save_file(own, str(tmp / TRAIN_WEIGHTS_FILE), metadata={"format": "pt"})
-        own = {k: v.detach().cpu().contiguous() for k, v in served.items()}
-    save_file(own, str(tmp / MODEL_FILE), metadata={"format": "pt"})
+        save_file(cpu(model.state_dict()), str(tmp / TRAIN_WEIGHTS_FILE), metadata={"format": "pt"})
+    save_file(cpu(served if served is not None else model.state_dict()), str(tmp / MODEL_FILE),
+              metadata={"format": "pt"})
     write_json(tmp / CONFIG_FILE, model.config.to_dict())
     if optimizer is not None:
         tensors, meta = _flatten_optimizer(optimizer.state_dict())

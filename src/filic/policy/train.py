@@ -10,6 +10,7 @@ rank) before every step, so no generator state has to be saved.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import math
@@ -415,11 +416,8 @@ def _validate(
     """Validation of the weights a checkpoint serves (the EMA weights when there is an EMA)."""
     result: dict[str, float] = {}
     if ctx.is_main and loader is not None:
-        if ema is None:
+        with ema.applied(core) if ema is not None else contextlib.nullcontext():
             result = evaluate(core, iter(loader), ctx.device)
-        else:
-            with ema.applied(core):
-                result = evaluate(core, iter(loader), ctx.device)
         _append_log(run / "log.jsonl", {"step": step, **result})
     ctx.barrier()
     return result
