@@ -48,3 +48,24 @@ def test_eval_with_temporal_ensembling(tiny_run, tmp_path):
     assert main(["eval", "--checkpoint", str(tiny_run), "--trials", "1", "--out", str(out), "--workers", "1",
                  "--execution", "ensemble", "--backend", "torch"]) == 0
     assert json.loads((out / "metrics.json").read_text())["execution"] == "ensemble"
+
+
+def test_eval_renders_the_cameras_as_the_training_data_was_rendered(tiny_run, tmp_path):
+    """The checkpoint remembers the recording's camera model; one from before the setting gets point sampling."""
+    import shutil
+
+    from filic.eval import rollout
+    from filic.policy import checkpoint as ckpt
+
+    step = ckpt.resolve(tiny_run)
+    assert json.loads((step / ckpt.CONFIG_FILE).read_text())["extra"]["camera_supersample"] == 2
+    _, env = rollout._worker_setup(str(tiny_run), "default", "torch", False)
+    assert env.cameras.supersample == 2
+    old = tmp_path / "old"
+    shutil.copytree(step, old)
+    config = json.loads((old / ckpt.CONFIG_FILE).read_text())
+    del config["extra"]["camera_supersample"]
+    (old / ckpt.CONFIG_FILE).write_text(json.dumps(config))
+    _, env = rollout._worker_setup(str(old), "default", "torch", False)
+    assert env.cameras.supersample == 1
+    rollout._CACHE.clear()

@@ -82,3 +82,27 @@ def test_episodes_repeat_whatever_ran_before(env):
     first = rollout(env, 21)
     rollout(env, 5)
     np.testing.assert_array_equal(rollout(env, 21), first)
+
+
+def test_camera_pixels_average_their_supersamples(env):
+    """A supersampled pixel is the rounded mean of the point samples it covers (area integration)."""
+    from filic.sim.cameras import CameraRig
+
+    env.reset(seed=2)
+    assert env.cameras.supersample == 2  # the default camera model
+    fine = CameraRig(env.plant.model, ("eye_arm",), 64, 96, supersample=1)
+    try:
+        points = fine.render(env.plant.data)["eye_arm"].astype(np.int64)
+    finally:
+        fine.close()
+    pixels = env.cameras.render(env.plant.data)["eye_arm"].astype(np.int64)
+    expected = (points.reshape(32, 2, 48, 2, 3).sum(axis=(1, 3)) + 2) // 4
+    np.testing.assert_array_equal(pixels, expected)
+    assert len(np.unique(pixels)) > len(np.unique(points[::2, ::2]))  # the edges gain intermediate grey levels
+
+
+def test_camera_supersample_out_of_range_is_an_error(env):
+    from filic.sim.cameras import CameraRig
+
+    with pytest.raises(FilicError, match="supersample"):
+        CameraRig(env.plant.model, ("eye_arm",), 32, 48, supersample=0)

@@ -58,7 +58,10 @@ def _worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool) -
 
         policy = FilicPolicy.load(checkpoint, backend=backend, ensemble=ensemble)
         height, width = policy.config.image_size
-        env = PegInHoleEnv(EnvConfig(profile=profile, image_hw=(int(height), int(width))))
+        # render as the training data was rendered (checkpoints from before the setting saw point sampling)
+        supersample = int(policy.config.extra.get("camera_supersample", 1))
+        env = PegInHoleEnv(EnvConfig(profile=profile, image_hw=(int(height), int(width)),
+                                     camera_supersample=supersample))
         first, _ = env.reset(seed=0)
         policy.check_features({k: {"shape": list(np.shape(v))} for k, v in first.items()},
                               what="the peg-in-hole environment")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import logging
 import math
@@ -34,6 +35,7 @@ from filic.policy.dataset import ChunkDataset, StepBatchSampler, check_features,
 from filic.policy.distributed import DistContext
 from filic.policy.ema import WeightEMA
 from filic.policy.modeling_filic import FilicModel, count_parameters
+from filic.teleop.collect import recorded_camera_supersample
 
 log = logging.getLogger(__name__)
 LOSS_WINDOW = 20  # final_train_loss = mean of the last LOSS_WINDOW step losses
@@ -244,6 +246,9 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
             raise FilicError(f"{run} already holds a training run; pass --resume or choose another --out")
         base = make_config(args.preset or "cpu", args.variant or "pos_ef", **_overrides(args))
         cfg = config_for_dataset(base, ds.features, ds.camera_keys)
+        supersample = recorded_camera_supersample(ds.root)
+        if supersample is not None:  # the simulated cameras' model, so that `filic eval` renders the same way
+            cfg = dataclasses.replace(cfg, extra={**cfg.extra, "camera_supersample": supersample})
         seed = args.seed
         torch.manual_seed(seed)
         model = FilicModel(cfg)

@@ -2,6 +2,13 @@
 
 Shadows and multisampling are off in the robot file (``<quality shadowsize="0" offsamples="0"/>``): two
 96x128 frames render in a few ms on a CPU.
+
+Each pixel is the mean of ``supersample`` x ``supersample`` point samples (rendered at that multiple of the
+size, then box-filtered), as a camera pixel integrates the light over its area. Point sampling (``supersample=1``)
+moves an edge in whole-pixel steps: at 96x128 the wrist camera sees 1.45 mm of the block per pixel, more than the
+peg's 0.5 mm clearance, so a 1 mm misalignment is often invisible; with area sampling an edge's sub-pixel
+position shows in the grey level of the pixels it crosses. Two cameras at 96x128: 7.8 ms point-sampled,
+10.9 ms with ``supersample=2`` (this machine, median of 50 frames).
 """
 
 from __future__ import annotations
@@ -33,7 +40,8 @@ def preload_triton() -> None:
 class CameraRig:
     """Renders named cameras at one resolution (H, W) into uint8 (H, W, 3) arrays."""
 
-    def __init__(self, model: mujoco.MjModel, cameras: Sequence[str], height: int, width: int) -> None:
+    def __init__(self, model: mujoco.MjModel, cameras: Sequence[str], height: int, width: int,
+                 supersample: int = 2) -> None:
         os.environ.setdefault("MUJOCO_GL", "egl")
         preload_triton()
         for name in cameras:
@@ -41,10 +49,14 @@ class CameraRig:
                 raise FilicError(f"unknown camera {name!r} in the scene")
         if height < 8 or width < 8 or height % 2 or width % 2:
             raise FilicError(f"camera size must be even and at least 8x8, got {height}x{width}")
-        model.vis.global_.offheight = max(model.vis.global_.offheight, height)
-        model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+        if not 1 <= int(supersample) <= 4:
+            raise FilicError(f"camera supersample must be 1 to 4, got {supersample}")
+        self.supersample = int(supersample)
+        full_h, full_w = height * self.supersample, width * self.supersample
+        model.vis.global_.offheight = max(model.vis.global_.offheight, full_h)
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, full_w)
         try:
-            self.renderer = mujoco.Renderer(model, height, width)
+            self.renderer = mujoco.Renderer(model, full_h, full_w)
         except Exception as exc:  # no GL context: a clear message, not a raw traceback
             raise FilicError(f"cannot render offscreen ({exc}); set MUJOCO_GL=egl and install libegl1") from exc
         self.cameras = tuple(cameras)
@@ -54,9 +66,14 @@ class CameraRig:
     def render(self, data: mujoco.MjData) -> dict[str, np.ndarray]:
         """One frame per camera at the data's present state."""
         frames = {}
+        s = self.supersample
         for name in self.cameras:
             self.renderer.update_scene(data, camera=name, scene_option=self.scene_option)
-            frames[name] = self.renderer.render().copy()
+            image = self.renderer.render()
+            if s > 1:  # box filter: each pixel averages its s x s samples (rounded to the nearest level)
+                sums = image.reshape(self.height, s, self.width, s, 3).sum(axis=(1, 3), dtype=np.uint16)
+                image = ((sums + (s * s) // 2) // (s * s)).astype(np.uint8)
+            frames[name] = image.copy() if s == 1 else image
         return frames
 
     def close(self) -> None:

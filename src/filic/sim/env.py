@@ -38,6 +38,7 @@ class EnvConfig:
     profile: str = "default"
     estimator: str = "inverse_dynamics"
     image_hw: tuple[int, int] = (96, 128)
+    camera_supersample: int = 2  # samples per pixel and axis, averaged (sim/cameras.py); 1 = point sampling
     render: bool = True
     calibrate: bool = True  # calibrate the estimator on the plant (torque scale + friction) at start-up
     task: PegInHoleConfig = field(default_factory=PegInHoleConfig)
@@ -62,7 +63,8 @@ class PegInHoleEnv(gym.Env):
         self.q_start = start.q
         self.calibration = calibrate_plant(self.robot, config.profile) if config.calibrate else None
         h, w = config.image_hw
-        self.cameras = CameraRig(self.plant.model, CAMERAS, h, w) if config.render else None
+        self.cameras = (CameraRig(self.plant.model, CAMERAS, h, w, config.camera_supersample) if config.render
+                        else None)
         self.loop: ControlLoop | None = None
         self.steps = 0
         self._rng = np.random.default_rng(0)

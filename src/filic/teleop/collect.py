@@ -122,6 +122,24 @@ def _load_collection(root: Path) -> dict[str, Any]:
     return data
 
 
+def recorded_camera_supersample(root: Path) -> int | None:
+    """Camera samples per pixel a FILIC recording was rendered with (1 for one from before the setting), or None
+    for a dataset FILIC did not record (no ``meta/filic_collection.json``)."""
+    path = _collection_path(Path(root))
+    if not path.exists():
+        return None
+    return int(_load_collection(Path(root)).get("camera_supersample", 1))
+
+
+def _check_camera_model(root: Path, record: dict[str, Any], supersample: int) -> int:
+    """The camera samples per pixel of this recording; FilicError when resuming one made with another camera model
+    (a recording from before the setting existed was point-sampled: 1)."""
+    if record["attempts"] and int(record.get("camera_supersample", 1)) != supersample:
+        raise FilicError(f"{root} was recorded with camera supersample {record.get('camera_supersample', 1)}, "
+                         f"this version renders with {supersample}: record into a new folder")
+    return supersample
+
+
 def _save_collection(root: Path, record: dict[str, Any], seconds: float) -> None:
     attempts = record["attempts"]
     saved = [a for a in attempts if a["saved"]]
@@ -154,6 +172,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
                      profile: str, estimator: str, max_attempt_factor: float = 1.5) -> dict[str, Any]:
     """Record ``episodes`` successful expert demonstrations into ``root`` (resuming if it exists)."""
     from filic.data.lerobot import LeRobotDatasetWriter
+    from filic.sim.env import EnvConfig
 
     t0 = time.perf_counter()
     if (root / "meta" / "info.json").exists():
@@ -166,9 +185,11 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
         writer = LeRobotDatasetWriter.create(root, fps=25, features=dataset_features(image_hw),
                                              robot_type="airbot_play", use_videos=True)
     record = _load_collection(root)
+    supersample = _check_camera_model(root, record, EnvConfig().camera_supersample)
     record["attempts"] = [a for a in record["attempts"] if a["saved"] is False or a["episode"] < writer.num_episodes]
     previous_seconds = float(record.get("seconds") or 0.0)
-    record.update(task="peg_in_hole", seed=seed, profile=profile, estimator=estimator, image_hw=list(image_hw))
+    record.update(task="peg_in_hole", seed=seed, profile=profile, estimator=estimator, image_hw=list(image_hw),
+                  camera_supersample=supersample)
     next_attempt = 1 + max((a["attempt"] for a in record["attempts"]), default=-1)
     max_attempts = int(np.ceil(episodes * max_attempt_factor)) + 3
     remaining = episodes - writer.num_episodes
@@ -231,6 +252,7 @@ def collect_teleop(root: Path, episodes: int, device_name: str, image_hw: tuple[
         writer = LeRobotDatasetWriter.create(root, fps=25, features=dataset_features(image_hw),
                                              robot_type="airbot_play", use_videos=True)
     record = _load_collection(root)
+    record["camera_supersample"] = _check_camera_model(root, record, env.cfg.camera_supersample)
     t0 = time.perf_counter()
     try:
         while writer.num_episodes < episodes:

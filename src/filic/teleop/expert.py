@@ -5,7 +5,7 @@ Strategy (the expert knows the true hole position, the way a person sees it, but
 1. approach: glide to a hover point 12 mm above the block, over the aim point, at about 6 cm/s, correcting
    the inner loop's steady-state error by watching the measured tip (an integral "visual" correction);
 2. descend at 2 cm/s. Single-shot episodes aim at the hole (within 0.3 mm) and go straight in;
-3. touch (corrective episodes aim 2-4 mm off in a random direction, beyond the 0.5 mm clearance): the peg lands
+3. touch (corrective episodes aim 0.6-4 mm off in a random direction, beyond the 0.5 mm clearance): the peg lands
    on the block's top face. The expert notices it from the estimated contact force (-f_z above 4 N, robot
    pushing down) or from the tip no longer following the command, and records the contact height;
 4. search and correct: keeps a light press (target 2 mm below the contact height, adjusted to keep the press
@@ -41,7 +41,7 @@ class ExpertConfig:
     press_depth_m: float = 0.002
     touch_force_n: float = 4.0
     single_shot_aim_error_m: float = 0.0003
-    corrective_aim_error_m: tuple[float, float] = (0.002, 0.004)
+    corrective_aim_error_m: tuple[float, float] = (0.0006, 0.004)
     wobble_m_s: float = 0.002
 
 
