@@ -122,22 +122,24 @@ def _load_collection(root: Path) -> dict[str, Any]:
     return data
 
 
+def _supersample_of(record: dict[str, Any]) -> int:
+    """Camera samples per pixel of a collection record (one from before the setting was point-sampled: 1)."""
+    return int(record.get("camera_supersample", 1))
+
+
 def recorded_camera_supersample(root: Path) -> int | None:
-    """Camera samples per pixel a FILIC recording was rendered with (1 for one from before the setting), or None
-    for a dataset FILIC did not record (no ``meta/filic_collection.json``)."""
-    path = _collection_path(Path(root))
-    if not path.exists():
+    """Camera samples per pixel a FILIC recording was rendered with, or None for a dataset FILIC did not record
+    (no ``meta/filic_collection.json``)."""
+    if not _collection_path(Path(root)).exists():
         return None
-    return int(_load_collection(Path(root)).get("camera_supersample", 1))
+    return _supersample_of(_load_collection(Path(root)))
 
 
-def _check_camera_model(root: Path, record: dict[str, Any], supersample: int) -> int:
-    """The camera samples per pixel of this recording; FilicError when resuming one made with another camera model
-    (a recording from before the setting existed was point-sampled: 1)."""
-    if record["attempts"] and int(record.get("camera_supersample", 1)) != supersample:
-        raise FilicError(f"{root} was recorded with camera supersample {record.get('camera_supersample', 1)}, "
+def _check_camera_model(root: Path, record: dict[str, Any], supersample: int) -> None:
+    """FilicError when resuming a recording made with another camera model than ``supersample``."""
+    if record["attempts"] and _supersample_of(record) != supersample:
+        raise FilicError(f"{root} was recorded with camera supersample {_supersample_of(record)}, "
                          f"this version renders with {supersample}: record into a new folder")
-    return supersample
 
 
 def _save_collection(root: Path, record: dict[str, Any], seconds: float) -> None:
@@ -185,7 +187,8 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
         writer = LeRobotDatasetWriter.create(root, fps=25, features=dataset_features(image_hw),
                                              robot_type="airbot_play", use_videos=True)
     record = _load_collection(root)
-    supersample = _check_camera_model(root, record, EnvConfig().camera_supersample)
+    supersample = EnvConfig().camera_supersample
+    _check_camera_model(root, record, supersample)
     record["attempts"] = [a for a in record["attempts"] if a["saved"] is False or a["episode"] < writer.num_episodes]
     previous_seconds = float(record.get("seconds") or 0.0)
     record.update(task="peg_in_hole", seed=seed, profile=profile, estimator=estimator, image_hw=list(image_hw),
@@ -252,7 +255,8 @@ def collect_teleop(root: Path, episodes: int, device_name: str, image_hw: tuple[
         writer = LeRobotDatasetWriter.create(root, fps=25, features=dataset_features(image_hw),
                                              robot_type="airbot_play", use_videos=True)
     record = _load_collection(root)
-    record["camera_supersample"] = _check_camera_model(root, record, env.cfg.camera_supersample)
+    _check_camera_model(root, record, env.cfg.camera_supersample)
+    record["camera_supersample"] = env.cfg.camera_supersample
     t0 = time.perf_counter()
     try:
         while writer.num_episodes < episodes:
