@@ -4,6 +4,9 @@ Strategy (the expert knows the true hole position, the way a person sees it, but
 
 1. approach: glide to a hover point 12 mm above the block, over the aim point, at about 6 cm/s, correcting
    the inner loop's steady-state error by watching the measured tip (an integral "visual" correction);
+   then align: keep sinking slowly (5 mm/s) until the peg is over the aim point (0.2 mm) or 0.4 s passed. The
+   command never stands still above the block: a demonstrator that stops there teaches a policy that sees its
+   own motion (the joint torque holds the command's lead) to stay stopped, a fixed point it never leaves;
 2. descend at 2 cm/s. Single-shot episodes aim at the hole (within 0.3 mm) and go straight in;
 3. touch (corrective episodes aim 0.6-4 mm off in a random direction, beyond the 0.5 mm clearance): the peg lands
    on the block's top face. The expert notices it from the estimated contact force (-f_z above 4 N, robot
@@ -38,6 +41,7 @@ class ExpertConfig:
     search_speed: float = 0.008
     insert_speed: float = 0.015
     hover_m: float = 0.012
+    align_speed: float = 0.005
     press_depth_m: float = 0.002
     touch_force_n: float = 4.0
     single_shot_aim_error_m: float = 0.0003
@@ -96,9 +100,10 @@ class ScriptedExpert:
             if self._move_towards(hover, cfg.approach_speed):
                 self.phase = "align"
                 self._align_steps = 0
-        elif self.phase == "align":  # hover until the peg is over the aim point (or 0.4 s passed)
+        elif self.phase == "align":  # sink slowly until the peg is over the aim point (or 0.4 s passed)
             self._align_steps += 1
-            self.target = np.array([*aim, BLOCK_TOP_M + cfg.hover_m])
+            z = BLOCK_TOP_M + cfg.hover_m - cfg.align_speed * OUTER_DT * self._align_steps
+            self.target = np.array([*aim, z])
             if np.linalg.norm(self.aim_xy - tip[:2]) < 0.0002 or self._align_steps >= 10:
                 self.phase = "descend"
         elif self.phase == "descend":
