@@ -3,8 +3,8 @@ import json
 import numpy as np
 
 from filic.cli import main
+from filic.data.collection import recorded_camera_supersample
 from filic.data.lerobot import LeRobotDataset
-from filic.teleop.collect import recorded_camera_supersample
 
 
 def test_collect_small_dataset_and_resume(tmp_path, capsys):

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from filic.data.collection import load_collection
 from filic.errors import FilicError
 from filic.eval.stats import compare_rates
 from filic.outputs import prepare_out, summary, write_json, write_metrics
@@ -28,14 +29,12 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
     """Collect (or resume collecting) ``episodes`` expert demonstrations into ``root``."""
     from filic.teleop.collect import main as collect_main
 
-    record_path = root / "meta" / "filic_collection.json"
-    if record_path.exists():
-        record = json.loads(record_path.read_text())
-        if record.get("episodes", 0) >= episodes:
-            return record
+    record = load_collection(root)
+    if record.get("episodes", 0) >= episodes:
+        return record
     collect_main(["--episodes", str(episodes), "--out", str(root), "--seed", str(seed), "--workers", str(workers),
                   "--image-size", image_size])
-    return json.loads(record_path.read_text())
+    return load_collection(root)
 
 
 def ensure_run(dataset: Path, run: Path, variant: str, preset: str, steps: int | None, seed: int,

@@ -26,6 +26,7 @@ import torch
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
 
+from filic.data.collection import recorded_camera_supersample
 from filic.data.lerobot import LeRobotDataset
 from filic.errors import FilicError
 from filic.outputs import prepare_out, progress, summary, write_metrics
@@ -35,7 +36,6 @@ from filic.policy.dataset import ChunkDataset, StepBatchSampler, check_features,
 from filic.policy.distributed import DistContext
 from filic.policy.ema import WeightEMA
 from filic.policy.modeling_filic import FilicModel, count_parameters
-from filic.teleop.collect import recorded_camera_supersample
 
 log = logging.getLogger(__name__)
 LOSS_WINDOW = 20  # final_train_loss = mean of the last LOSS_WINDOW step losses

@@ -15,7 +15,6 @@ command again resumes where it stopped.
 from __future__ import annotations
 
 import argparse
-import json
 import multiprocessing as mp
 import time
 from collections.abc import Iterator
@@ -25,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from filic.data.collection import camera_supersample_of, collection_path, load_collection
 from filic.errors import FilicError
 from filic.outputs import progress, summary, write_json
 
@@ -105,40 +105,10 @@ def run_expert_attempt(job: CollectJob) -> dict[str, Any]:
     }
 
 
-def _collection_path(root: Path) -> Path:
-    return root / "meta" / "filic_collection.json"
-
-
-def _load_collection(root: Path) -> dict[str, Any]:
-    path = _collection_path(root)
-    if not path.exists():
-        return {"attempts": []}
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise FilicError(f"corrupt {path}: {exc.msg}") from exc
-    if not isinstance(data.get("attempts"), list):
-        raise FilicError(f"corrupt {path}: no attempts list")
-    return data
-
-
-def _supersample_of(record: dict[str, Any]) -> int:
-    """Camera samples per pixel of a collection record (one from before the setting was point-sampled: 1)."""
-    return int(record.get("camera_supersample", 1))
-
-
-def recorded_camera_supersample(root: Path) -> int | None:
-    """Camera samples per pixel a FILIC recording was rendered with, or None for a dataset FILIC did not record
-    (no ``meta/filic_collection.json``)."""
-    if not _collection_path(Path(root)).exists():
-        return None
-    return _supersample_of(_load_collection(Path(root)))
-
-
 def _check_camera_model(root: Path, record: dict[str, Any], supersample: int) -> None:
     """FilicError when resuming a recording made with another camera model than ``supersample``."""
-    if record["attempts"] and _supersample_of(record) != supersample:
-        raise FilicError(f"{root} was recorded with camera supersample {_supersample_of(record)}, "
+    if record["attempts"] and camera_supersample_of(record) != supersample:
+        raise FilicError(f"{root} was recorded with camera supersample {camera_supersample_of(record)}, "
                          f"this version renders with {supersample}: record into a new folder")
 
 
@@ -153,7 +123,7 @@ def _save_collection(root: Path, record: dict[str, Any], seconds: float) -> None
         single_shot_episodes=sum(not a["corrective"] for a in saved),
         seconds=seconds,
     )
-    write_json(_collection_path(root), record)
+    write_json(collection_path(root), record)
 
 
 def _results(jobs: list[CollectJob], workers: int) -> Iterator[dict[str, Any]]:
@@ -186,7 +156,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     else:
         writer = LeRobotDatasetWriter.create(root, fps=25, features=dataset_features(image_hw),
                                              robot_type="airbot_play", use_videos=True)
-    record = _load_collection(root)
+    record = load_collection(root)
     supersample = EnvConfig().camera_supersample
     _check_camera_model(root, record, supersample)
     record["attempts"] = [a for a in record["attempts"] if a["saved"] is False or a["episode"] < writer.num_episodes]
@@ -254,7 +224,7 @@ def collect_teleop(root: Path, episodes: int, device_name: str, image_hw: tuple[
     else:
         writer = LeRobotDatasetWriter.create(root, fps=25, features=dataset_features(image_hw),
                                              robot_type="airbot_play", use_videos=True)
-    record = _load_collection(root)
+    record = load_collection(root)
     _check_camera_model(root, record, env.cfg.camera_supersample)
     record["camera_supersample"] = env.cfg.camera_supersample
     t0 = time.perf_counter()
@@ -357,7 +327,7 @@ def main(argv: list[str]) -> int:
                                   args.estimator)
     size_mb = sum(p.stat().st_size for p in root.rglob("*") if p.is_file() and ".cache" not in p.parts) / 1e6
     record["dataset_size_mb"] = size_mb
-    write_json(_collection_path(root), record)
+    write_json(collection_path(root), record)
     rate = record.get("expert_success_rate")
     summary(f"collect: {record.get('episodes')} episodes ({record.get('corrective_episodes')} corrective, "
             f"{record.get('single_shot_episodes')} single-shot), expert success "

@@ -1,0 +1,46 @@
+"""The collection record ``meta/filic_collection.json``: FILIC's own note beside a LeRobotDataset it recorded.
+
+It keeps every attempt of ``filic collect`` (saved or not), the seed, the plant profile, the estimator and the
+camera model the frames were rendered with. Datasets FILIC did not record have none; readers say so with None.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from filic.errors import FilicError
+
+COLLECTION_PATH = "meta/filic_collection.json"
+
+
+def collection_path(root: Path) -> Path:
+    """Where the record of the dataset at ``root`` lives."""
+    return Path(root) / COLLECTION_PATH
+
+
+def load_collection(root: Path) -> dict[str, Any]:
+    """The record of ``root`` (``{"attempts": []}`` when there is none yet); FilicError when it is corrupt."""
+    path = collection_path(root)
+    if not path.exists():
+        return {"attempts": []}
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise FilicError(f"corrupt {path}: {exc.msg}") from exc
+    if not isinstance(data, dict) or not isinstance(data.get("attempts"), list):
+        raise FilicError(f"corrupt {path}: no attempts list")
+    return data
+
+
+def camera_supersample_of(record: dict[str, Any]) -> int:
+    """Camera samples per pixel of a record (one from before the setting was point-sampled: 1)."""
+    return int(record.get("camera_supersample", 1))
+
+
+def recorded_camera_supersample(root: Path) -> int | None:
+    """Camera samples per pixel a FILIC recording was rendered with, or None for a dataset FILIC did not record."""
+    if not collection_path(root).exists():
+        return None
+    return camera_supersample_of(load_collection(root))
