@@ -62,6 +62,26 @@ def test_expert_inserts_and_corrections_show_in_the_force(env, corrective):
         assert "touch" not in names and names == ["insertion"]
 
 
+@pytest.mark.parametrize("corrective", [False, True])
+def test_expert_command_never_stands_still_before_contact(env, corrective):
+    """A demonstrator that stops above the block teaches a policy that sees its own motion to stay stopped."""
+    obs, _ = env.reset(seed=12)
+    expert = ScriptedExpert(env.task, corrective, np.random.default_rng(2))
+    targets, phases = [], []
+    for _ in range(300):
+        action = expert.act(obs["observation.state"], obs["observation.wrench"])
+        targets.append(action)
+        phases.append(expert.phase)
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    assert info["success"]
+    free = [k for k, p in enumerate(phases) if p in ("approach", "align", "descend")]
+    assert "align" in phases
+    steps = np.linalg.norm(np.diff(np.array(targets)[free], axis=0), axis=1)
+    assert steps.min() > 1e-4  # at least 0.1 mm per 40 ms tick, every tick until the peg meets the block
+
+
 def test_step_before_reset_is_an_error():
     e = PegInHoleEnv(EnvConfig(render=False))
     with pytest.raises(FilicError, match="reset"):
