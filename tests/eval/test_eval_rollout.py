@@ -30,12 +30,13 @@ def test_eval_metrics_and_determinism_across_workers(tiny_run, tmp_path):
                      str(workers), "--backend", "torch"]) == 0
         runs[workers] = json.loads((out / "metrics.json").read_text())
     m = runs[1]
-    for key in ("success_rate", "ci95", "trials", "successes", "mean_time_s", "peak_force_n_median"):
+    for key in ("success_rate", "ci95", "trials", "successes", "mean_time_s", "peak_force_n_median", "failures"):
         assert key in m
     assert m["trials"] == 2 and 0.0 <= m["ci95"][0] <= m["success_rate"] <= m["ci95"][1] <= 1.0
     strip = lambda r: [{k: v for k, v in t.items()} for t in r["per_trial"]]  # noqa: E731
     assert strip(runs[1]) == strip(runs[2])
     failures = m["trials"] - m["successes"]
+    assert sum(m["failures"]["counts"].values()) == failures and runs[2]["failures"] == m["failures"]
     assert len(list((tmp_path / "w1" / "failures").glob("*.png")) if failures else []) == failures
 
 

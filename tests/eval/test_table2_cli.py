@@ -19,11 +19,13 @@ def test_table2_with_two_seeds_trains_each_variant_twice_and_pools(tmp_path: Pat
     assert m["seeds"] == 2
     for v in ("pos", "pos_jt", "pos_ef"):
         assert m[v]["trials"] == 2 and len(m[v]["per_seed"]) == 2
+        assert sum(m[v]["failures"]["counts"].values()) == m[v]["trials"] - m[v]["successes"]
         for name, seed in ((v, 0), (f"{v}_seed1", 1)):
             state = json.loads((out / "runs" / name / "checkpoints" / "step_000002" / "train_state.json").read_text())
             assert state["seed"] == seed
     report = (out / "report.md").read_text()
     assert "per seed" in report and "What each cue reveals" in report and "| weight EMA decay |" in report
+    assert any(m[v]["successes"] < 2 for v in ("pos", "pos_jt", "pos_ef")) == ("How the failures ended" in report)
     assert len(m["invocations"]) == 1
 
 

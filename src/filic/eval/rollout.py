@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from filic.errors import FilicError
+from filic.eval.failures import failure_summary
 from filic.eval.stats import wilson_interval
 from filic.outputs import prepare_out, progress, summary, write_metrics
 
@@ -121,7 +122,8 @@ def _save_strip(path: Path, frames: list[np.ndarray], title: str) -> None:
 
 def summarize_trials(per_trial: list[dict[str, Any]]) -> dict[str, Any]:
     """The contract's figures of a list of trial results: success rate, Wilson 95 % interval, trials, successes,
-    mean time to insert (s, successful trials), median peak true contact force (N)."""
+    mean time to insert (s, successful trials), median peak true contact force (N), and where the failures ended
+    (``filic.eval.failures``)."""
     successes = sum(bool(r["success"]) for r in per_trial)
     times = [r["time_s"] for r in per_trial if r["success"]]
     peaks = [r["peak_force_n"] for r in per_trial]
@@ -132,6 +134,7 @@ def summarize_trials(per_trial: list[dict[str, Any]]) -> dict[str, Any]:
         "successes": successes,
         "mean_time_s": float(np.mean(times)) if times else None,
         "peak_force_n_median": float(np.median(peaks)) if peaks else None,
+        "failures": failure_summary(per_trial),
     }
 
 
@@ -202,6 +205,7 @@ def main(argv: list[str]) -> int:
                        execution=args.execution)
     write_metrics(out, metrics)
     lo, hi = metrics["ci95"]
+    ended = ", ".join(f"{n} {o}" for o, n in metrics["failures"]["counts"].items() if n)
     summary(f"eval: {metrics['successes']}/{metrics['trials']} = {100 * metrics['success_rate']:.1f}% "
-            f"(95% CI {100 * lo:.0f}-{100 * hi:.0f}%) -> {out}/metrics.json")
+            f"(95% CI {100 * lo:.0f}-{100 * hi:.0f}%){'; failures: ' + ended if ended else ''} -> {out}/metrics.json")
     return 0

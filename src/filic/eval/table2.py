@@ -159,6 +159,7 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
     for name, c in comparisons.items():
         lines.append(f"| {name} | {100 * c['difference']:+.1f} | {100 * c['ci95_low']:+.1f} to "
                      f"{100 * c['ci95_high']:+.1f} | {c['fisher_p']:.3f} |")
+    lines += _failure_lines(results)
     if leakage:
         lines += _leakage_lines(leakage)
     lines += ["", "## Training", "",
@@ -175,6 +176,28 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
     path = out / "report.md"
     path.write_text("\n".join(lines))
     return path
+
+
+def _failure_lines(results: dict[str, dict[str, Any]]) -> list[str]:
+    """The report's table of where the failed trials ended (``filic.eval.failures``)."""
+    from filic.eval.failures import OUTCOMES
+
+    rows = [(v, r["failures"]) for v, r in results.items() if r.get("failures")]
+    if not any(sum(f["counts"].values()) for _, f in rows):
+        return []
+    if not rows:
+        return []
+    lines = ["", "## How the failures ended", "",
+             "From the true final position of the peg tip (`filic/eval/failures.py`); the miss is tip minus hole "
+             "centre (mm, world) for the trials that rest on the block face:", "",
+             "| proprioceptive input | failures | " + " | ".join(OUTCOMES) + " | face: median miss (mm) | "
+             "face: mean miss x, y (mm) |", "|---|" + "---|" * (len(OUTCOMES) + 3)]
+    for v, f in rows:
+        counts = [f["counts"].get(o, 0) for o in OUTCOMES]
+        median = "-" if f["face_miss_median_mm"] is None else f"{f['face_miss_median_mm']:.2f}"
+        mean = "-" if f["face_miss_mean_xy_mm"] is None else ", ".join(f"{x:+.2f}" for x in f["face_miss_mean_xy_mm"])
+        lines.append(f"| {LABELS[v]} | {sum(counts)} | " + " | ".join(map(str, counts)) + f" | {median} | {mean} |")
+    return lines
 
 
 def cue_leakage(dataset: Path, seed: int = 0) -> dict[str, list[float]]:

@@ -1,0 +1,37 @@
+import pytest
+
+from filic.eval.failures import OUTCOMES, failure_outcome, failure_summary
+from filic.sim.tasks.peg_in_hole import BLOCK_TOP_M, HOLE_BOTTOM_M
+
+HOLE = (0.36, 0.0)
+
+
+@pytest.mark.parametrize(
+    ("tip", "outcome"),
+    [
+        ((0.301, 0.0, 0.10), "never left the start"),
+        ((0.3602, 0.0001, BLOCK_TOP_M - 0.010), "in the hole, short of the bottom"),
+        ((0.362, 0.0, BLOCK_TOP_M + 0.012), "stopped above the block"),
+        ((0.3614, 0.0005, BLOCK_TOP_M - 0.00005), "on the block face"),
+        ((0.3614, 0.0005, BLOCK_TOP_M - 0.005), "elsewhere"),  # below the face yet outside the hole: not possible
+        ((0.45, 0.0, 0.001), "elsewhere"),  # on the table beside the block
+    ],
+)
+def test_each_outcome_from_the_final_tip(tip, outcome):
+    assert failure_outcome(tip, HOLE) == outcome
+
+
+def test_summary_counts_failures_only_and_measures_the_miss_on_the_face():
+    trials = [
+        {"success": True, "final_tcp_m": [0.36, 0.0, HOLE_BOTTOM_M], "hole_xy_m": list(HOLE)},
+        {"success": False, "final_tcp_m": [0.3610, 0.0, BLOCK_TOP_M], "hole_xy_m": list(HOLE)},
+        {"success": False, "final_tcp_m": [0.3600, 0.0020, BLOCK_TOP_M], "hole_xy_m": list(HOLE)},
+        {"success": False, "final_tcp_m": [0.36, 0.0, BLOCK_TOP_M + 0.012], "hole_xy_m": list(HOLE)},
+        {"success": False},  # a trial that did not record its pose is not guessed at
+    ]
+    s = failure_summary(trials)
+    assert s["counts"] == {**dict.fromkeys(OUTCOMES, 0), "on the block face": 2, "stopped above the block": 1}
+    assert s["face_miss_median_mm"] == pytest.approx(1.5)
+    assert s["face_miss_mean_xy_mm"] == pytest.approx([0.5, 1.0])
+    assert failure_summary(trials[:1]) == {"counts": dict.fromkeys(OUTCOMES, 0), "face_miss_median_mm": None,
+                                           "face_miss_mean_xy_mm": None}
