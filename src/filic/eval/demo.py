@@ -4,7 +4,7 @@
 2. a few scripted demonstrations with force-guided corrections, recorded as a LeRobotDataset v3.0;
 3. a short ``cpu``-preset training of the ``pos_ef`` policy (estimated wrench fused with vision);
 4. a few evaluation trials through the full dual loop (policy 25 Hz -> IK -> impedance 2 kHz -> plant);
-then ``report.md`` with the figures and what to run next. No downloads, no GPU; 7.0 minutes on a 2-core CPU.
+then ``report.md`` with the figures and what to run next. No downloads, no GPU; about 7 minutes on a 2-core CPU.
 """
 
 from __future__ import annotations

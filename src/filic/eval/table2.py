@@ -185,8 +185,6 @@ def _failure_lines(results: dict[str, dict[str, Any]]) -> list[str]:
     rows = [(v, r["failures"]) for v, r in results.items() if r.get("failures")]
     if not any(sum(f["counts"].values()) for _, f in rows):
         return []
-    if not rows:
-        return []
     lines = ["", "## How the failures ended", "",
              "From the true final position of the peg tip (`filic/eval/failures.py`); the miss is tip minus hole "
              "centre (mm, world) for the trials that rest on the block face:", "",
