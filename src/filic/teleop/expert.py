@@ -12,13 +12,9 @@ Strategy (the expert knows the true hole position, the way a person sees it, but
    on the block's top face. The expert notices it from the estimated contact force (-f_z above 4 N, robot
    pushing down) or from the tip no longer following the command, and records the contact height;
 4. search and correct: keeps a light press (target 2 mm below the contact height, adjusted to keep the press
-   between 1.5 and 8 N) and pushes the peg towards the hole, the command ahead of the peg by ``search_gain``
-   times the peg's miss (plus the free-space correction, at most 4 mm ahead), with a slight human wobble; the
-   sliding shows in f_x/f_y (friction) and the press in f_z. The push is a function of what the demonstrator
-   sees now (where the peg is, where the hole is), not of how long it has pushed: an integrating search (the
-   command creeping towards the hole at a fixed speed) builds a lead that nothing in one observation shows, and
-   a policy without memory that copies it stops on the face, its push too weak for the friction. When the peg
-   drops into the mouth (tip 2 mm below the top face) it
+   between 1.5 and 8 N) and slides towards the hole at 8 mm/s with a slight human wobble; the sliding shows in
+   f_x/f_y (friction) and the press in f_z. When the peg drops into the mouth (tip 2 mm below the top face or
+   the press force vanishes) it
 5. inserts: re-centres on the hole axis and pushes down at 1.5 cm/s to 2 mm below the bottom (the bottom
    contact stops it); done when the success test holds.
 
@@ -42,8 +38,7 @@ class ExpertConfig:
 
     approach_speed: float = 0.06
     descend_speed: float = 0.02
-    search_gain: float = 2.5  # command lead over the peg per metre of miss while searching on the face
-    search_max_lead_m: float = 0.004
+    search_speed: float = 0.008
     insert_speed: float = 0.015
     hover_m: float = 0.012
     align_speed: float = 0.005
@@ -132,15 +127,15 @@ class ScriptedExpert:
                 self.contact_z -= 0.0005
             elif press > 8.0:
                 self.contact_z += 0.0003
-            # push the peg towards the hole in proportion to its miss: the command is ahead of the peg by the
-            # miss, times (1 + gain), plus the free-space correction; friction holds the peg behind the command
-            miss = self.task.hole_xy - tip[:2]
+            # slide the peg (not the command) towards the hole; friction makes the command lead the tip
+            to_hole = self.task.hole_xy - tip[:2]
+            dist = float(np.linalg.norm(to_hole))
             wobble = self.rng.normal(0.0, cfg.wobble_m_s, 2) * OUTER_DT
-            lead = (1.0 + cfg.search_gain) * miss + self._servo + wobble
-            norm = float(np.linalg.norm(lead))
-            if norm > cfg.search_max_lead_m:  # never more than 4 mm ahead of the peg
-                lead *= cfg.search_max_lead_m / norm
-            self.target = np.array([*(tip[:2] + lead), self.contact_z - cfg.press_depth_m])
+            step_xy = to_hole / max(dist, 1e-9) * min(dist, cfg.search_speed * OUTER_DT) + wobble
+            lead = self.target[:2] + step_xy - tip[:2]
+            if np.linalg.norm(lead) > 0.004:  # never let the command run more than 4 mm ahead of the peg
+                step_xy = np.zeros(2)
+            self.target = np.array([*(self.target[:2] + step_xy), self.contact_z - cfg.press_depth_m])
             if tip[2] < BLOCK_TOP_M - 0.002:
                 self.phase = "insert"
                 self._event("insertion")
