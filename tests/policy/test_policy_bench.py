@@ -20,6 +20,3 @@ def test_bench_cpu_preset_reports_contract_keys(tmp_path: Path) -> None:
     assert {"torch-fp32-t1-96x128", "onnx-fp32-t1-96x128", "onnx-int8-t2-96x128"} <= names
     fp32 = [c for c in m["configs"] if c["precision"] == "fp32"]
     assert all(c["max_err_action_std"] < 1e-3 for c in fp32)  # same weights, same answer
-    int8 = [c for c in m["configs"] if c["backend"] == "torch" and c["precision"] == "int8"]
-    if bench._bf16_ok():  # the int8 Transformer runs with a bf16 body
-        assert int8 and all(0 < c["max_err_action_std"] < 0.2 for c in int8)

@@ -5,8 +5,7 @@ the forward pass with z = 0 and temporal ensembling. Weights are random (latency
 Every configuration is compared against torch fp32 for accuracy (max |difference| of the action chunk in
 dataset-std units). For a preset whose default tick is over the budget (40 ms p95), a search reports what each
 step bought: threads, backend, ``torch.compile`` with freezing (pre-packed oneDNN weights, fused element-wise
-ops), reduced precision (bf16 on AMX/AVX512-BF16 CPUs, int8 ONNX, an int8 Transformer in torch), and only then
-resolution.
+ops), reduced precision (bf16 on AMX/AVX512-BF16 CPUs, int8 ONNX), and only then resolution.
 Caching the encoder across ticks is not an option: the images change every tick.
 """
 
@@ -38,7 +37,7 @@ STD = {"observation.state": 0.05, "observation.wrench": 5.0, "observation.effort
 @dataclasses.dataclass(frozen=True)
 class Setting:
     backend: str  # torch | onnx
-    precision: str  # fp32 | bf16 (torch) | int8 (onnx: dynamic int8 MatMul/Gemm; torch: bf16 + int8 Transformer)
+    precision: str  # fp32 | bf16 (torch) | int8 (onnx)
     threads: int
     image_size: tuple[int, int]
     compiled: bool = False  # torch.compile with freezing (torch backend only)
@@ -79,8 +78,8 @@ def _policy(model: FilicModel, s: Setting, cache: Path) -> FilicPolicy:
         model,
         backend=s.backend,
         num_threads=s.threads,
-        precision=s.precision if s.backend == "torch" else "fp32",
-        quantize=s.backend == "onnx" and s.precision == "int8",
+        precision="bf16" if s.precision == "bf16" else "fp32",
+        quantize=s.precision == "int8",
         cache_dir=cache,
         compile=s.compiled,
     )
@@ -204,10 +203,8 @@ def main(argv: list[str]) -> int:
         settings.append(Setting("torch", "fp32", cores, size, compiled=True))
     if _bf16_ok():
         settings.append(Setting("torch", "bf16", cores, size))
-        settings.append(Setting("torch", "int8", cores, size))
         if not args.no_compile:
             settings.append(Setting("torch", "bf16", cores, size, compiled=True))
-            settings.append(Setting("torch", "int8", cores, size, compiled=True))
     load_before = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="filic_bench_") as tmp:
         cache = Path(tmp)
@@ -278,15 +275,11 @@ def _search(
     add(f"threads 1 -> {cores}", pick("torch", "fp32", cores))
     add("ONNX Runtime fp32", pick("onnx", "fp32", cores))
     add("torch.compile (freezing) fp32", pick("torch", "fp32", cores, True))
-    eager_reduced = [
-        r for r in (pick("onnx", "int8", cores), pick("torch", "bf16", cores), pick("torch", "int8", cores))
-        if r is not None
-    ]
+    eager_reduced = [r for r in (pick("onnx", "int8", cores), pick("torch", "bf16", cores)) if r is not None]
     if eager_reduced:
         first = min(eager_reduced, key=lambda r: r["p95_ms"])
         add(f"reduced precision: {first['backend']} {first['precision']}", first)
     add("bf16 + torch.compile (freezing)", pick("torch", "bf16", cores, True))
-    add("int8 Transformer linear layers (bf16 convolutions) + torch.compile", pick("torch", "int8", cores, True))
     best = min(results, key=lambda r: r["p95_ms"])
     others = [r for r in results if r is not best and r["precision"] != "fp32"]
     resolutions = [(h, w) for h, w in ((180, 240), (120, 160), (96, 128)) if h * w < size[0] * size[1]]

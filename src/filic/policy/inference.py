@@ -5,9 +5,7 @@ from the policy's size), one forward pass at batch 1 with z = 0, temporal ensemb
 EE target (A,), same units and frame as the dataset's ``action`` (EE position in m, robot base frame).
 
 Backends: ``torch`` (fp32, or ``precision="bf16"``: body cast to bfloat16 with channels-last convolutions,
-normalisers and action head kept float32; fast on AMX / AVX512-BF16 CPUs; ``precision="int8"``: bf16 as above with
-the Transformer's linear layers as int8 products, ``filic.policy.quantize``, CPU only; the model passed in is
-converted;
+normalisers and action head kept float32; fast on AMX / AVX512-BF16 CPUs; the model passed in is converted;
 ``compile=True`` adds ``torch.compile`` with Inductor's freezing: weights pre-packed for oneDNN once, BatchNorm
 folded, element-wise ops fused; it compiles for the policy's input shapes at construction, tens of seconds,
 cached by Inductor across processes),
@@ -34,7 +32,6 @@ from filic.policy.ensembling import TemporalEnsembler
 from filic.policy.export import cached_onnx, input_names
 from filic.policy.modeling_filic import FilicModel
 from filic.policy.preprocess import resize_chw, select
-from filic.policy.quantize import quantize_transformer
 
 log = logging.getLogger(__name__)
 BACKENDS = ("torch", "onnx", "auto")
@@ -101,8 +98,8 @@ class FilicPolicy:
     ) -> None:
         if backend not in BACKENDS:
             raise FilicError(f"unknown backend {backend!r} (choose from {', '.join(BACKENDS)})")
-        if precision not in ("fp32", "bf16", "int8"):
-            raise FilicError(f"unknown precision {precision!r} (fp32, bf16 or int8)")
+        if precision not in ("fp32", "bf16"):
+            raise FilicError(f"unknown precision {precision!r} (fp32 or bf16)")
         self.model = model.eval()
         self.config: FilicConfig = model.config
         dev = torch.device(device)
@@ -116,11 +113,7 @@ class FilicPolicy:
             path = cached_onnx(model, cache_dir, quantize=quantize)
             self._run: Any = _OnnxRunner(path, input_names(model), num_threads)
         else:
-            if precision == "int8":
-                if dev.type != "cpu":
-                    raise FilicError("precision int8 (PyTorch's int8 kernels) runs on the CPU only; use bf16 on GPUs")
-                quantize_transformer(model)
-            if precision in ("bf16", "int8"):
+            if precision == "bf16":
                 model.for_inference(torch.bfloat16, channels_last=dev.type == "cpu")
             self._run = _TorchRunner(model, dev, compile=compile)
         self.compiled = compile and backend == "torch"
