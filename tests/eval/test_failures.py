@@ -35,3 +35,12 @@ def test_summary_counts_failures_only_and_measures_the_miss_on_the_face():
     assert s["face_miss_mean_xy_mm"] == pytest.approx([0.5, 1.0])
     assert failure_summary(trials[:1]) == {"counts": dict.fromkeys(OUTCOMES, 0), "face_miss_median_mm": None,
                                            "face_miss_mean_xy_mm": None}
+
+
+def test_summary_uses_the_start_pose_each_trial_recorded():
+    # a trial that began 12 mm above the block and never moved: with the default start it would read "stopped above"
+    start = [0.36, 0.0, BLOCK_TOP_M + 0.012]
+    stuck = {"success": False, "final_tcp_m": start, "hole_xy_m": list(HOLE), "start_tcp_m": start}
+    assert failure_summary([stuck])["counts"]["never left the start"] == 1
+    unrecorded = {k: v for k, v in stuck.items() if k != "start_tcp_m"}  # older metrics: the task's default start
+    assert failure_summary([unrecorded])["counts"]["stopped above the block"] == 1

@@ -51,14 +51,16 @@ def failure_outcome(final_tcp_m: Sequence[float], hole_xy_m: Sequence[float],
 
 
 def failure_summary(per_trial: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Counts of each outcome over the failed trials that recorded their final pose, and for those on the block
+    """Counts of each outcome over the failed trials that recorded their final pose (and their start pose,
+    ``start_tcp_m``; the task's default start otherwise), and for those on the block
     face the median lateral miss and the mean miss vector (mm, world x/y, tip minus hole centre)."""
     counts = dict.fromkeys(OUTCOMES, 0)
     face_misses = []
     for trial in per_trial:
         if trial.get("success") or "final_tcp_m" not in trial or "hole_xy_m" not in trial:
             continue
-        outcome = failure_outcome(trial["final_tcp_m"], trial["hole_xy_m"])
+        start = trial.get("start_tcp_m", PegInHoleConfig.start_tcp_m)  # the trial's own start where recorded
+        outcome = failure_outcome(trial["final_tcp_m"], trial["hole_xy_m"], start)
         counts[outcome] += 1
         if outcome == OUTCOMES[3]:
             face_misses.append(np.asarray(trial["final_tcp_m"][:2]) - np.asarray(trial["hole_xy_m"]))

@@ -98,6 +98,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         "holding": info.get("holding"),
         "final_tcp_m": [float(x) for x in info.get("tcp_true", np.zeros(3))],
         "hole_xy_m": [float(x) for x in info.get("hole_xy", np.zeros(2))],
+        "start_tcp_m": [float(x) for x in env.cfg.task.start_tcp_m],
         "strip": None if success else strip,
     }
 
