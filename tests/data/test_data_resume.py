@@ -128,3 +128,28 @@ def test_resume_refuses_a_damaged_dataset(fresh_copy, tmp_path):
     (root / "data/chunk-000/file-001.parquet").unlink()
     with pytest.raises(FilicError, match="episode 1"):
         LeRobotDatasetWriter.resume(root)
+
+
+def test_resume_keeps_the_video_quality_the_recording_began_with(tmp_path):
+    from filic.data.video import probe, video_config
+    from filic.teleop.collect import dataset_features, open_writer
+
+    root = tmp_path / "ds"
+    w = open_writer(root, (16, 16), "compact")
+    frame = {k: np.zeros(v["shape"], np.uint8 if v["dtype"] == "video" else np.float32)
+             for k, v in dataset_features((16, 16)).items()}
+    for _ in range(3):
+        w.add_frame(frame)
+    w.save_episode(task="peg")
+    w.finalize()
+    resumed = LeRobotDatasetWriter.resume(root)
+    assert resumed.video_quality == "compact"
+    for _ in range(3):
+        resumed.add_frame(frame)
+    resumed.save_episode(task="peg")
+    resumed.finalize()
+    videos = sorted((root / "videos").rglob("*.mp4"))
+    assert len(videos) == 2 * 2 and {probe(v).pix_fmt for v in videos} == {video_config("compact").pix_fmt}
+    with pytest.raises(FilicError, match="recorded with compact video, not lossless"):
+        open_writer(root, (16, 16), "lossless")
+    assert open_writer(tmp_path / "new", (16, 16), None).video_quality == "lossless"

@@ -5,7 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from filic.data.video import VideoConfig, VideoEncoder, available_codec, count_frames, decode, probe
+from filic.data.video import (
+    VideoConfig,
+    VideoEncoder,
+    available_codec,
+    count_frames,
+    decode,
+    probe,
+    quality_of,
+    video_config,
+)
 from filic.errors import FilicError
 
 
@@ -54,3 +63,22 @@ def test_codec_fallback_and_errors(tmp_path):
         probe(tmp_path / "junk.mp4")
     with pytest.raises(FilicError, match=r"junk\.mp4"):
         decode(tmp_path / "junk.mp4", 25)
+
+
+def test_lossless_default_returns_the_frames_it_was_given(tmp_path):
+    # noise: fine detail everywhere, the hardest case for a codec
+    frames = np.random.default_rng(0).integers(0, 256, (12, 32, 48, 3), dtype=np.uint8)
+    errors = {}
+    for quality in ("lossless", "compact"):
+        _encode(tmp_path / f"{quality}.mp4", frames, video_config(quality))
+        decoded = decode(tmp_path / f"{quality}.mp4", 25, expected=len(frames))
+        errors[quality] = np.abs(decoded.astype(np.int16) - frames.astype(np.int16))
+        assert quality_of(probe(tmp_path / f"{quality}.mp4").pix_fmt) == quality
+    assert errors["lossless"].max() <= 2  # the RGB <-> YUV rounding only
+    assert errors["compact"].mean() > 10 * errors["lossless"].mean()
+    assert VideoEncoder(tmp_path / "d.mp4", 16, 16, 25).codec == "libx264"
+
+
+def test_unknown_video_quality_is_a_clear_error():
+    with pytest.raises(FilicError, match="unknown video quality 'best'"):
+        video_config("best")

@@ -40,7 +40,7 @@ from filic.data.features import (
 )
 from filic.data.meta import DatasetMeta, load_episodes, load_info, load_meta, load_tasks
 from filic.data.stats import STAT_NAMES, ImageStats, Stats, aggregate, array_stats, to_json
-from filic.data.video import VideoConfig, VideoEncoder, decode, decode_into, probe
+from filic.data.video import VideoConfig, VideoEncoder, decode, decode_into, probe, quality_of, video_config
 from filic.errors import FilicError
 from filic.outputs import write_json
 
@@ -102,6 +102,11 @@ class LeRobotDatasetWriter:
         self._encoders: dict[str, VideoEncoder] = {}
         self._image_stats: dict[str, ImageStats] = {}
 
+    @property
+    def video_quality(self) -> str:
+        """``lossless`` or ``compact``: how this writer encodes the camera streams (``data.video``)."""
+        return quality_of(self._video.pix_fmt)
+
     # -- opening -------------------------------------------------------------------------------------------
     @classmethod
     def create(
@@ -161,6 +166,9 @@ class LeRobotDatasetWriter:
             raise FilicError(f"cannot resume {path}: {problems[0]}")
         if len(layout.episodes_files(path)) > 1:
             raise FilicError(f"cannot resume {path}: several episodes tables (not written by FILIC)")
+        if video is None:  # go on as the recording began
+            recorded = [f.get("info", {}).get("video.pix_fmt") for f in info["features"].values() if is_video(f)]
+            video = video_config(quality_of(recorded[0])) if recorded and recorded[0] else None
         referenced: set[Path] = set()
         for row in rows:
             for what, file in _episode_files(path, info, row).items():

@@ -23,13 +23,39 @@ FALLBACK_CODECS = ("libx264", "libopenh264", "mpeg4")
 
 @dataclass(frozen=True)
 class VideoConfig:
-    """Encoder settings: crf 18-23 is visually lossless-ish for H.264; gop is the keyframe interval."""
+    """Encoder settings (libx264): crf 0 is lossless; gop is the keyframe interval.
+
+    The default is lossless with full-resolution chroma (yuv444p): every decoded pixel is within 2 grey levels
+    of the frame the camera delivered (the RGB <-> YUV rounding). A policy is trained on the decoded frames and
+    acts on live ones, so they must agree. ``compact`` (crf 20, yuv420p, about 6x smaller) changes a 96x128
+    peg-in-hole frame by 2.5 grey levels on average and up to 150 at edges, four times the 0.6 levels a frame
+    changes from one 25 Hz tick to the next while the peg moves the last millimetres: the sub-millimetre
+    cues the policy needs would drown in codec noise.
+    """
 
     codec: str = "libx264"
-    crf: int = 20
+    crf: int = 0
     preset: str = "veryfast"
     gop: int = 10
-    pix_fmt: str = "yuv420p"
+    pix_fmt: str = "yuv444p"
+
+
+VIDEO_QUALITIES: dict[str, VideoConfig] = {
+    "lossless": VideoConfig(),
+    "compact": VideoConfig(crf=20, pix_fmt="yuv420p"),
+}
+
+
+def video_config(quality: str) -> VideoConfig:
+    """The encoder settings of a named quality (``lossless`` or ``compact``); FilicError otherwise."""
+    if quality not in VIDEO_QUALITIES:
+        raise FilicError(f"unknown video quality {quality!r} (choose from {', '.join(VIDEO_QUALITIES)})")
+    return VIDEO_QUALITIES[quality]
+
+
+def quality_of(pix_fmt: str | None) -> str:
+    """The named quality a recorded pixel format belongs to (``yuv444p`` lossless, anything else compact)."""
+    return "lossless" if pix_fmt == "yuv444p" else "compact"
 
 
 @dataclass(frozen=True)
@@ -66,12 +92,13 @@ class VideoEncoder:
         self.width, self.height, self.fps = width, height, fps
         self.frames = 0
         self.codec = available_codec(cfg.codec)
+        pix_fmt = cfg.pix_fmt if self.codec == "libx264" else "yuv420p"  # the fallback encoders only take 4:2:0
         path.parent.mkdir(parents=True, exist_ok=True)
         self._container = av.open(str(path), mode="w", format="mp4")
         stream = self._container.add_stream(self.codec, rate=fps)
         if not isinstance(stream, VideoStream):
             raise FilicError(f"{self.codec} is not a video encoder")
-        stream.width, stream.height, stream.pix_fmt = width, height, cfg.pix_fmt
+        stream.width, stream.height, stream.pix_fmt = width, height, pix_fmt
         stream.time_base = Fraction(1, fps)
         stream.codec_context.time_base = Fraction(1, fps)
         if self.codec == "libx264":

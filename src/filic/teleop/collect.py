@@ -140,29 +140,44 @@ def _results(jobs: list[CollectJob], workers: int) -> Iterator[dict[str, Any]]:
             raise
 
 
-def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_hw: tuple[int, int],
-                     profile: str, estimator: str, max_attempt_factor: float = 1.5) -> dict[str, Any]:
-    """Record ``episodes`` successful expert demonstrations into ``root`` (resuming if it exists)."""
+def open_writer(root: Path, image_hw: tuple[int, int], video: str | None) -> Any:
+    """Resume the dataset at ``root`` (same features, same video quality) or create it there.
+
+    ``video``: ``lossless`` (the default for a new dataset) or ``compact`` (``filic.data.video``); None on a
+    resumed dataset goes on as it was recorded."""
     from filic.data.lerobot import LeRobotDatasetWriter
+    from filic.data.video import video_config
+
+    if not (root / "meta" / "info.json").exists():
+        return LeRobotDatasetWriter.create(root, fps=25, features=dataset_features(image_hw), robot_type="airbot_play",
+                                           use_videos=True, video=video_config(video or "lossless"))
+    writer = LeRobotDatasetWriter.resume(root)
+    want = dataset_features(image_hw)
+    have = {k: list(v["shape"]) for k, v in writer.features.items() if k in want}
+    if have != {k: v["shape"] for k, v in want.items()}:
+        raise FilicError(f"{root} holds a dataset with other features (image size?): {have}")
+    if video is not None and video != writer.video_quality:
+        raise FilicError(
+            f"{root} was recorded with {writer.video_quality} video, not {video}: record into a new folder"
+        )
+    return writer
+
+
+def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_hw: tuple[int, int],
+                     profile: str, estimator: str, max_attempt_factor: float = 1.5,
+                     video: str | None = None) -> dict[str, Any]:
+    """Record ``episodes`` successful expert demonstrations into ``root`` (resuming if it exists)."""
     from filic.sim.env import EnvConfig
 
     t0 = time.perf_counter()
-    if (root / "meta" / "info.json").exists():
-        writer = LeRobotDatasetWriter.resume(root)
-        want = dataset_features(image_hw)
-        have = {k: list(v["shape"]) for k, v in writer.features.items() if k in want}
-        if have != {k: v["shape"] for k, v in want.items()}:
-            raise FilicError(f"{root} holds a dataset with other features (image size?): {have}")
-    else:
-        writer = LeRobotDatasetWriter.create(root, fps=25, features=dataset_features(image_hw),
-                                             robot_type="airbot_play", use_videos=True)
+    writer = open_writer(root, image_hw, video)
     record = load_collection(root)
     supersample = EnvConfig().camera_supersample
     _check_camera_model(root, record, supersample)
     record["attempts"] = [a for a in record["attempts"] if a["saved"] is False or a["episode"] < writer.num_episodes]
     previous_seconds = float(record.get("seconds") or 0.0)
     record.update(task="peg_in_hole", seed=seed, profile=profile, estimator=estimator, image_hw=list(image_hw),
-                  camera_supersample=supersample)
+                  camera_supersample=supersample, video=writer.video_quality)
     next_attempt = 1 + max((a["attempt"] for a in record["attempts"]), default=-1)
     max_attempts = int(np.ceil(episodes * max_attempt_factor)) + 3
     remaining = episodes - writer.num_episodes
@@ -202,9 +217,8 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
 
 
 def collect_teleop(root: Path, episodes: int, device_name: str, image_hw: tuple[int, int], profile: str,
-                   estimator: str, seed: int) -> dict[str, Any]:
+                   estimator: str, seed: int, video: str | None = None) -> dict[str, Any]:
     """Record demonstrations driven by a person (keyboard or gamepad) with vibro-haptic feedback."""
-    from filic.data.lerobot import LeRobotDatasetWriter
     from filic.sim.env import EnvConfig, PegInHoleEnv
     from filic.teleop.devices import make_device
     from filic.teleop.haptics import FakeHapticDevice, HapticMap, PygameRumble
@@ -219,14 +233,11 @@ def collect_teleop(root: Path, episodes: int, device_name: str, image_hw: tuple[
             print(f"filic: no rumble ({exc}); haptic feedback off", flush=True)
     env = PegInHoleEnv(EnvConfig(profile=profile, estimator=estimator, image_hw=image_hw))
     viewer = _contact_viewer(env)
-    if (root / "meta" / "info.json").exists():
-        writer = LeRobotDatasetWriter.resume(root)
-    else:
-        writer = LeRobotDatasetWriter.create(root, fps=25, features=dataset_features(image_hw),
-                                             robot_type="airbot_play", use_videos=True)
+    writer = open_writer(root, image_hw, video)
     record = load_collection(root)
     _check_camera_model(root, record, env.cfg.camera_supersample)
     record["camera_supersample"] = env.cfg.camera_supersample
+    record["video"] = writer.video_quality
     t0 = time.perf_counter()
     try:
         while writer.num_episodes < episodes:
@@ -306,6 +317,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--image-size", default="96x128", help="camera HxW (the paper preset uses 240x320)")
     parser.add_argument("--profile", default="default")
     parser.add_argument("--estimator", default="inverse_dynamics")
+    parser.add_argument("--video", choices=["lossless", "compact"], default=None,
+                        help="camera streams: lossless (default for a new dataset; what the policy will see live) or "
+                        "compact (H.264 crf 20, 4:2:0, about 6x smaller, lossy); a resumed dataset keeps its own")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         raise FilicError("--episodes must be at least 1")
@@ -321,10 +335,11 @@ def main(argv: list[str]) -> int:
     root = Path(args.out)
     root.mkdir(parents=True, exist_ok=True)
     if args.teleop:
-        record = collect_teleop(root, args.episodes, args.teleop, image_hw, args.profile, args.estimator, args.seed)
+        record = collect_teleop(root, args.episodes, args.teleop, image_hw, args.profile, args.estimator, args.seed,
+                                args.video)
     else:
         record = collect_scripted(root, args.episodes, args.seed, args.workers, image_hw, args.profile,
-                                  args.estimator)
+                                  args.estimator, video=args.video)
     size_mb = sum(p.stat().st_size for p in root.rglob("*") if p.is_file() and ".cache" not in p.parts) / 1e6
     record["dataset_size_mb"] = size_mb
     write_json(collection_path(root), record)
