@@ -44,11 +44,9 @@ def test_decoded_frames_are_close_and_complete(dataset_root, episodes, synth):
             assert frames.dtype == np.uint8
             assert frames.shape == ep[key].shape
             err = np.abs(frames.astype(np.int16) - ep[key].astype(np.int16))
-            if ds.features[key]["info"]["video.codec"] == "h264":  # lossless by default: the RGB <-> YUV rounding
-                assert err.max() <= 2, (e, key, err.max())
-            else:  # a build without libx264 falls back to a lossy 4:2:0 encoder
-                assert err.mean() < 4.5, (e, key, err.mean())
-                assert np.percentile(err, 99) <= 20, (e, key)
+            # yuv420p halves chroma resolution: a few levels of error on 32x32 colour gradients at crf 20
+            assert err.mean() < 4.5, (e, key, err.mean())
+            assert np.percentile(err, 99) <= 20, (e, key)
 
 
 def test_metadata_and_layout(dataset_root, synth):
@@ -94,8 +92,7 @@ def test_metadata_and_layout(dataset_root, synth):
     assert info["total_episodes"] == 3 and info["total_frames"] == sum(synth.LENGTHS) and info["total_tasks"] == 2
     assert info["splits"] == {"train": "0:3"}
     assert info["features"][synth.CAMERAS[0]]["info"]["video.codec"] in ("h264", "mpeg4")
-    video_info = info["features"][synth.CAMERAS[0]]["info"]
-    assert video_info["video.pix_fmt"] == ("yuv444p" if video_info["video.codec"] == "h264" else "yuv420p")
+    assert info["features"][synth.CAMERAS[0]]["info"]["video.pix_fmt"] == "yuv420p"
 
     tasks = pq.read_table(dataset_root / "meta/tasks.parquet").to_pydict()
     assert tasks == {"task_index": [0, 1], "task": ["insert the peg into the hole", "wipe the table"]}

@@ -135,7 +135,7 @@ def test_resume_keeps_the_video_quality_the_recording_began_with(tmp_path):
     from filic.teleop.collect import dataset_features, open_writer
 
     root = tmp_path / "ds"
-    w = open_writer(root, (16, 16), "compact")
+    w = open_writer(root, (16, 16), "lossless")
     frame = {k: np.zeros(v["shape"], np.uint8 if v["dtype"] == "video" else np.float32)
              for k, v in dataset_features((16, 16)).items()}
     for _ in range(3):
@@ -143,13 +143,13 @@ def test_resume_keeps_the_video_quality_the_recording_began_with(tmp_path):
     w.save_episode(task="peg")
     w.finalize()
     resumed = LeRobotDatasetWriter.resume(root)
-    assert resumed.video_quality == "compact"
+    assert resumed.video_quality == "lossless"
     for _ in range(3):
         resumed.add_frame(frame)
     resumed.save_episode(task="peg")
     resumed.finalize()
     videos = sorted((root / "videos").rglob("*.mp4"))
-    assert len(videos) == 2 * 2 and {probe(v).pix_fmt for v in videos} == {video_config("compact").pix_fmt}
-    with pytest.raises(FilicError, match="recorded with compact video, not lossless"):
-        open_writer(root, (16, 16), "lossless")
-    assert open_writer(tmp_path / "new", (16, 16), None).video_quality == "lossless"
+    assert len(videos) == 2 * 2 and {probe(v).pix_fmt for v in videos} == {video_config("lossless").pix_fmt}
+    with pytest.raises(FilicError, match="recorded with lossless video, not compact"):
+        open_writer(root, (16, 16), "compact")
+    assert open_writer(tmp_path / "new", (16, 16), None).video_quality == "compact"

@@ -65,7 +65,7 @@ def test_codec_fallback_and_errors(tmp_path):
         decode(tmp_path / "junk.mp4", 25)
 
 
-def test_lossless_default_returns_the_frames_it_was_given(tmp_path):
+def test_lossless_quality_returns_the_frames_it_was_given(tmp_path):
     # noise: fine detail everywhere, the hardest case for a codec
     frames = np.random.default_rng(0).integers(0, 256, (12, 32, 48, 3), dtype=np.uint8)
     errors = {}
@@ -76,7 +76,7 @@ def test_lossless_default_returns_the_frames_it_was_given(tmp_path):
         assert quality_of(probe(tmp_path / f"{quality}.mp4").pix_fmt) == quality
     assert errors["lossless"].max() <= 2  # the RGB <-> YUV rounding only
     assert errors["compact"].mean() > 10 * errors["lossless"].mean()
-    assert VideoEncoder(tmp_path / "d.mp4", 16, 16, 25).codec == "libx264"
+    assert VideoConfig() == video_config("compact")  # the recorder's default
 
 
 def test_unknown_video_quality_is_a_clear_error():

@@ -23,26 +23,24 @@ FALLBACK_CODECS = ("libx264", "libopenh264", "mpeg4")
 
 @dataclass(frozen=True)
 class VideoConfig:
-    """Encoder settings (libx264): crf 0 is lossless; gop is the keyframe interval.
+    """Encoder settings (libx264): crf 0 is lossless, 18-23 visually lossless-ish; gop is the keyframe interval.
 
-    The default is lossless with full-resolution chroma (yuv444p): every decoded pixel is within 2 grey levels
-    of the frame the camera delivered (the RGB <-> YUV rounding). A policy is trained on the decoded frames and
-    acts on live ones, so they must agree. ``compact`` (crf 20, yuv420p, about 6x smaller) changes a 96x128
-    peg-in-hole frame by 2.5 grey levels on average and up to 150 at edges, four times the 0.6 levels a frame
-    changes from one 25 Hz tick to the next while the peg moves the last millimetres: the sub-millimetre
-    cues the policy needs would drown in codec noise.
+    The default (``compact``: crf 20, 4:2:0) changes a 96x128 peg-in-hole frame by 2.5 grey levels on average
+    and up to 150 at edges; ``lossless`` (crf 0, 4:4:4, about 4x larger) keeps every pixel within 2 levels (the
+    RGB <-> YUV rounding). Lossless frames are what the camera delivered, but the policies trained on them
+    inserted less often (docs/experiments.md, Data): the default stays compact.
     """
 
     codec: str = "libx264"
-    crf: int = 0
+    crf: int = 20
     preset: str = "veryfast"
     gop: int = 10
-    pix_fmt: str = "yuv444p"
+    pix_fmt: str = "yuv420p"
 
 
 VIDEO_QUALITIES: dict[str, VideoConfig] = {
-    "lossless": VideoConfig(),
-    "compact": VideoConfig(crf=20, pix_fmt="yuv420p"),
+    "compact": VideoConfig(),
+    "lossless": VideoConfig(crf=0, pix_fmt="yuv444p"),
 }
 
 

@@ -28,7 +28,6 @@ from torch.utils.data import DataLoader
 
 from filic.data.collection import recorded_camera_supersample
 from filic.data.lerobot import LeRobotDataset
-from filic.data.video import quality_of
 from filic.errors import FilicError
 from filic.outputs import prepare_out, progress, summary, write_metrics
 from filic.policy import checkpoint as ckpt
@@ -289,11 +288,6 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
             ctx.world,
             ctx.device,
         )
-        pix_fmts = {k: ds.features[k].get("info", {}).get("video.pix_fmt") for k in ds.camera_keys}
-        lossy = [k for k, fmt in pix_fmts.items() if quality_of(fmt) != "lossless"]
-        if lossy:
-            log.info("filic train: the dataset's camera videos are lossy (%s): the policy learns from compressed "
-                     "frames and will act on raw ones (record with `filic collect --video lossless`)", ", ".join(lossy))
         if args.resume:
             _truncate_log(run / "log.jsonl", start, int(state.get("log_every", args.log_every)))
         train_set.frames()  # decode / resize the camera caches once, before the other ranks read them

@@ -143,14 +143,14 @@ def _results(jobs: list[CollectJob], workers: int) -> Iterator[dict[str, Any]]:
 def open_writer(root: Path, image_hw: tuple[int, int], video: str | None) -> Any:
     """Resume the dataset at ``root`` (same features, same video quality) or create it there.
 
-    ``video``: ``lossless`` (the default for a new dataset) or ``compact`` (``filic.data.video``); None on a
+    ``video``: ``compact`` (the default for a new dataset) or ``lossless`` (``filic.data.video``); None on a
     resumed dataset goes on as it was recorded."""
     from filic.data.lerobot import LeRobotDatasetWriter
     from filic.data.video import video_config
 
     if not (root / "meta" / "info.json").exists():
         return LeRobotDatasetWriter.create(root, fps=25, features=dataset_features(image_hw), robot_type="airbot_play",
-                                           use_videos=True, video=video_config(video or "lossless"))
+                                           use_videos=True, video=video_config(video or "compact"))
     writer = LeRobotDatasetWriter.resume(root)
     want = dataset_features(image_hw)
     have = {k: list(v["shape"]) for k, v in writer.features.items() if k in want}
@@ -318,8 +318,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--profile", default="default")
     parser.add_argument("--estimator", default="inverse_dynamics")
     parser.add_argument("--video", choices=["lossless", "compact"], default=None,
-                        help="camera streams: lossless (default for a new dataset; what the policy will see live) or "
-                        "compact (H.264 crf 20, 4:2:0, about 6x smaller, lossy); a resumed dataset keeps its own")
+                        help="camera streams: compact (default for a new dataset; H.264 crf 20, 4:2:0) or lossless "
+                        "(crf 0, 4:4:4, about 4x larger); a resumed dataset keeps its own")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         raise FilicError("--episodes must be at least 1")
