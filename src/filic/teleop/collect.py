@@ -20,13 +20,16 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from filic.data.collection import camera_supersample_of, collection_path, load_collection
 from filic.errors import FilicError
 from filic.outputs import progress, summary, write_json
+
+if TYPE_CHECKING:
+    from filic.data.lerobot import LeRobotDatasetWriter
 
 TASK_TEXT = "insert the peg into the hole"
 STATE_KEYS = {
@@ -140,7 +143,7 @@ def _results(jobs: list[CollectJob], workers: int) -> Iterator[dict[str, Any]]:
             raise
 
 
-def open_writer(root: Path, image_hw: tuple[int, int], video: str | None) -> Any:
+def open_writer(root: Path, image_hw: tuple[int, int], video: str | None) -> LeRobotDatasetWriter:
     """Resume the dataset at ``root`` (same features, same video quality) or create it there.
 
     ``video``: ``compact`` (the default for a new dataset) or ``lossless`` (``filic.data.video``); None on a
@@ -306,6 +309,8 @@ def _image_size(text: str) -> tuple[int, int]:
 
 
 def main(argv: list[str]) -> int:
+    from filic.data.video import VIDEO_QUALITIES
+
     parser = argparse.ArgumentParser(prog="filic collect", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", default="peg_in_hole", choices=["peg_in_hole"])
@@ -317,7 +322,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--image-size", default="96x128", help="camera HxW (the paper preset uses 240x320)")
     parser.add_argument("--profile", default="default")
     parser.add_argument("--estimator", default="inverse_dynamics")
-    parser.add_argument("--video", choices=["lossless", "compact"], default=None,
+    parser.add_argument("--video", choices=list(VIDEO_QUALITIES), default=None,
                         help="camera streams: compact (default for a new dataset; H.264 crf 20, 4:2:0) or lossless "
                         "(crf 0, 4:4:4, about 4x larger); a resumed dataset keeps its own")
     args = parser.parse_args(argv)
