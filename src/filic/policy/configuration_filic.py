@@ -94,6 +94,7 @@ class FilicConfig:
     steps: int = 100_000
     grad_clip_norm: float | None = 10.0
     ema_decay: float = 0.0  # > 0: checkpoints serve an exponential moving average of the weights (policy/ema.py)
+    image_shift_px: int = 0  # > 0: training shifts each camera image by up to this many pixels (policy/augment.py)
     # normalisation and inference
     std_min: float = 1e-2
     temporal_ensemble_coeff: float = 0.01
@@ -128,6 +129,7 @@ class FilicConfig:
             (self.hidden_dim % 4 == 0 and self.backbone_width % 16 == 0, "hidden_dim/backbone_width"),
             (self.chunk_size >= 1 and len(self.camera_keys) >= 1, "chunk_size/camera_keys"),
             (0.0 <= self.ema_decay < 1.0, "ema_decay"),
+            (0 <= self.image_shift_px < min(self.image_size) // 2, "image_shift_px"),
         ]
         bad = [name for ok, name in checks if not ok]
         if bad:
