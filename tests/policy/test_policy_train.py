@@ -113,7 +113,8 @@ def test_train_writes_run_and_loss_decreases(tiny_dataset: Path, tmp_path: Path)
 
 
 def test_resume_equals_uninterrupted_run(tiny_dataset: Path, tmp_path: Path) -> None:
-    args = ("--steps", "12", "--val-every", "0", "--log-every", "3", "--variant", "pos_jt", "--seed", "4")
+    args = ("--steps", "12", "--val-every", "0", "--log-every", "3", "--variant", "pos_jt", "--seed", "4",
+            "--set", "image_shift_px=2")  # the resumed run must draw the same shifts
     assert _train(tiny_dataset, tmp_path / "a", *args) == 0
     assert _train(tiny_dataset, tmp_path / "b", *args[:1], "7", *args[2:]) == 0
     assert train.main(["--dataset", str(tiny_dataset), "--out", str(tmp_path / "b"), "--steps", "12", "--resume"]) == 0
