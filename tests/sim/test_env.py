@@ -144,8 +144,8 @@ def test_proportional_search_command_is_a_function_of_the_tip(env):
             to_hole = env.task.hole_xy - tip[:2]
             lead = action[:2] - tip[:2]
             dist = np.linalg.norm(to_hole)
-            np.testing.assert_allclose(lead, to_hole / dist * min(dist + cfg.search_overshoot_m, cfg.search_lead_m), atol=1e-12)
-            assert action[2] == pytest.approx(min(tip[2], BLOCK_TOP_M) - cfg.search_press_depth_m)
+            np.testing.assert_allclose(lead, to_hole / dist * min(dist + 0.0015, cfg.search_lead_m), atol=1e-12)
+            assert action[2] == pytest.approx(min(tip[2], BLOCK_TOP_M) - cfg.press_depth_m)
         obs, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
             break

@@ -11,16 +11,14 @@ Strategy (the expert knows the true hole position, the way a person sees it, but
 3. touch (corrective episodes aim 0.6-4 mm off in a random direction, beyond the 0.5 mm clearance): the peg lands
    on the block's top face. The expert notices it from the estimated contact force (-f_z above 4 N, robot
    pushing down) or from the tip no longer following the command, and records the contact height;
-4. search and correct: presses lightly (target 1.5 mm below the tip, never above 1.5 mm below the top face)
-   and slides towards the hole: the command leads the measured tip towards the hole, to 0.5 mm beyond it, with
-   a slight human wobble; the sliding shows in f_x/f_y (friction) and the press in f_z. The command is a
-   function of what the expert sees at that tick (tip and hole), so a policy that sees them can reproduce it,
-   and a policy that cannot resolve the last half millimetre, and so aims at the hole itself, still slides
-   in (20/20 expert episodes with no overshoot at this press; at a 2 mm press 10/20 stall on friction).
-   (``search_law="integrating"``, the law before: the command creeps on at 8 mm/s from where it was, 2 mm
-   below the contact height, adjusted to keep a press of 1.5-8 N; its progress is hidden state, the
-   command's lead, which a policy can read only from joint torque or force.) When the peg drops into the
-   mouth (tip 2 mm below the top face) it
+4. search and correct: presses lightly (target 2 mm below the tip, never above 2 mm below the top face) and
+   slides towards the hole: the command leads the measured tip by up to 3 mm (1.5 mm beyond the hole when
+   closer), with a slight human wobble; the sliding shows in f_x/f_y (friction) and the press in f_z. The
+   command is a function of what the expert sees at that tick (tip and hole), so a policy that sees them can
+   reproduce it. (``search_law="integrating"``, the law before: the command creeps on at 8 mm/s from where it
+   was, and the press height is adjusted to keep 1.5-8 N; its progress is hidden state, the command's lead,
+   which a policy can read only from joint torque or force.) When the peg drops into the mouth (tip 2 mm below
+   the top face or the press force vanishes) it
 5. inserts: re-centres on the hole axis and pushes down at 1.5 cm/s to 2 mm below the bottom (the bottom
    contact stops it); done when the success test holds.
 
@@ -56,9 +54,7 @@ class ExpertConfig:
     corrective_aim_error_m: tuple[float, float] = (0.0006, 0.004)
     wobble_m_s: float = 0.002
     search_law: str = "proportional"  # "proportional" (a lead from the tip) | "integrating" (the command creeps on)
-    search_lead_m: float = 0.005
-    search_overshoot_m: float = 0.0005
-    search_press_depth_m: float = 0.0015
+    search_lead_m: float = 0.003
 
     def __post_init__(self) -> None:
         if self.search_law not in SEARCH_LAWS:
@@ -141,8 +137,8 @@ class ScriptedExpert:
             to_hole = self.task.hole_xy - tip[:2]
             dist = float(np.linalg.norm(to_hole))
             wobble = self.rng.normal(0.0, cfg.wobble_m_s, 2) * OUTER_DT
-            lead = to_hole / max(dist, 1e-9) * min(dist + cfg.search_overshoot_m, cfg.search_lead_m) + wobble
-            self.target = np.array([*(tip[:2] + lead), min(float(tip[2]), BLOCK_TOP_M) - cfg.search_press_depth_m])
+            lead = to_hole / max(dist, 1e-9) * min(dist + 0.0015, cfg.search_lead_m) + wobble
+            self.target = np.array([*(tip[:2] + lead), min(float(tip[2]), BLOCK_TOP_M) - cfg.press_depth_m])
             if tip[2] < BLOCK_TOP_M - 0.002:
                 self.phase = "insert"
                 self._event("insertion")
