@@ -4,7 +4,7 @@ import pytest
 from filic.errors import FilicError
 from filic.sim.env import EnvConfig, PegInHoleEnv
 from filic.sim.tasks.peg_in_hole import BLOCK_TOP_M, HOLE_BOTTOM_M
-from filic.teleop.expert import SEARCH_LAWS, ExpertConfig, ScriptedExpert
+from filic.teleop.expert import ScriptedExpert
 
 
 @pytest.fixture(scope="module")
@@ -41,11 +41,10 @@ def test_success_test_is_geometric(env):
     assert not env.task.success(np.array([hole[0] + 0.006, hole[1], HOLE_BOTTOM_M]))
 
 
-@pytest.mark.parametrize("law", SEARCH_LAWS)
 @pytest.mark.parametrize("corrective", [False, True])
-def test_expert_inserts_and_corrections_show_in_the_force(env, corrective, law):
+def test_expert_inserts_and_corrections_show_in_the_force(env, corrective):
     obs, _ = env.reset(seed=11)
-    expert = ScriptedExpert(env.task, corrective, np.random.default_rng(1), ExpertConfig(search_law=law))
+    expert = ScriptedExpert(env.task, corrective, np.random.default_rng(1))
     forces = []
     for _ in range(300):
         action = expert.act(obs["observation.state"], obs["observation.wrench"])
@@ -127,31 +126,3 @@ def test_camera_supersample_out_of_range_is_an_error(env):
 
     with pytest.raises(FilicError, match="supersample"):
         CameraRig(env.plant.model, ("eye_arm",), 32, 48, supersample=0)
-
-
-def test_proportional_search_command_is_a_function_of_the_tip(env):
-    """During the search the command is the tip plus a lead towards the hole: no hidden progress to imitate."""
-    obs, _ = env.reset(seed=13)
-    cfg = ExpertConfig(search_law="proportional", wobble_m_s=0.0)
-    expert = ScriptedExpert(env.task, True, np.random.default_rng(3), cfg)
-    searched = 0
-    for _ in range(300):
-        tip = obs["observation.state"].copy()
-        was = expert.phase  # the tick that enters the search still acts as the descent
-        action = expert.act(tip, obs["observation.wrench"])
-        if was == "search":
-            searched += 1
-            to_hole = env.task.hole_xy - tip[:2]
-            lead = action[:2] - tip[:2]
-            dist = np.linalg.norm(to_hole)
-            np.testing.assert_allclose(lead, to_hole / dist * min(dist + 0.0015, cfg.search_lead_m), atol=1e-12)
-            assert action[2] == pytest.approx(min(tip[2], BLOCK_TOP_M) - cfg.press_depth_m)
-        obs, _, terminated, truncated, info = env.step(action)
-        if terminated or truncated:
-            break
-    assert info["success"] and searched >= 2
-
-
-def test_unknown_search_law_is_a_clear_error():
-    with pytest.raises(FilicError, match="search law"):
-        ExpertConfig(search_law="spiral")

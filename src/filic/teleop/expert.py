@@ -11,14 +11,10 @@ Strategy (the expert knows the true hole position, the way a person sees it, but
 3. touch (corrective episodes aim 0.6-4 mm off in a random direction, beyond the 0.5 mm clearance): the peg lands
    on the block's top face. The expert notices it from the estimated contact force (-f_z above 4 N, robot
    pushing down) or from the tip no longer following the command, and records the contact height;
-4. search and correct: presses lightly (target 2 mm below the tip, never above 2 mm below the top face) and
-   slides towards the hole: the command leads the measured tip by up to 3 mm (1.5 mm beyond the hole when
-   closer), with a slight human wobble; the sliding shows in f_x/f_y (friction) and the press in f_z. The
-   command is a function of what the expert sees at that tick (tip and hole), so a policy that sees them can
-   reproduce it. (``search_law="integrating"``, the law before: the command creeps on at 8 mm/s from where it
-   was, and the press height is adjusted to keep 1.5-8 N; its progress is hidden state, the command's lead,
-   which a policy can read only from joint torque or force.) When the peg drops into the mouth (tip 2 mm below
-   the top face or the press force vanishes) it
+4. search and correct: keeps a light press (target 2 mm below the contact height, adjusted to keep the press
+   between 1.5 and 8 N) and slides towards the hole at 8 mm/s with a slight human wobble; the sliding shows in
+   f_x/f_y (friction) and the press in f_z. When the peg drops into the mouth (tip 2 mm below the top face or
+   the press force vanishes) it
 5. inserts: re-centres on the hole axis and pushes down at 1.5 cm/s to 2 mm below the bottom (the bottom
    contact stops it); done when the success test holds.
 
@@ -31,11 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from filic.errors import FilicError
 from filic.sim.tasks.peg_in_hole import BLOCK_TOP_M, HOLE_BOTTOM_M, PegInHoleTask
 
 OUTER_DT = 1.0 / 25.0
-SEARCH_LAWS = ("proportional", "integrating")
 
 
 @dataclass(frozen=True)
@@ -55,10 +49,6 @@ class ExpertConfig:
     wobble_m_s: float = 0.002
     search_law: str = "proportional"  # "proportional" (a lead from the tip) | "integrating" (the command creeps on)
     search_lead_m: float = 0.003
-
-    def __post_init__(self) -> None:
-        if self.search_law not in SEARCH_LAWS:
-            raise FilicError(f"unknown search law {self.search_law!r} (choose from {', '.join(SEARCH_LAWS)})")
 
 
 class ScriptedExpert:
