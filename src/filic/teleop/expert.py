@@ -47,8 +47,6 @@ class ExpertConfig:
     single_shot_aim_error_m: float = 0.0003
     corrective_aim_error_m: tuple[float, float] = (0.0006, 0.004)
     wobble_m_s: float = 0.002
-    search_law: str = "proportional"  # "proportional" (a lead from the tip) | "integrating" (the command creeps on)
-    search_lead_m: float = 0.003
 
 
 class ScriptedExpert:
@@ -119,17 +117,6 @@ class ScriptedExpert:
                 self.phase = "search"
                 self._event("touch")
             elif tip[2] < BLOCK_TOP_M - 0.003:
-                self.phase = "insert"
-                self._event("insertion")
-        elif self.phase == "search" and cfg.search_law == "proportional":
-            if not any(e[0] == "correction" for e in self.events):
-                self._event("correction")
-            to_hole = self.task.hole_xy - tip[:2]
-            dist = float(np.linalg.norm(to_hole))
-            wobble = self.rng.normal(0.0, cfg.wobble_m_s, 2) * OUTER_DT
-            lead = to_hole / max(dist, 1e-9) * min(dist + 0.0015, cfg.search_lead_m) + wobble
-            self.target = np.array([*(tip[:2] + lead), min(float(tip[2]), BLOCK_TOP_M) - cfg.press_depth_m])
-            if tip[2] < BLOCK_TOP_M - 0.002:
                 self.phase = "insert"
                 self._event("insertion")
         elif self.phase == "search":
