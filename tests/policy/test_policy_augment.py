@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from filic.errors import FilicError
-from filic.policy.augment import random_shift
+from filic.policy.augment import random_blur, random_shift
 from filic.policy.configuration_filic import make_config
 
 
@@ -52,3 +52,21 @@ def test_config_rejects_a_shift_as_large_as_half_the_image() -> None:
         make_config("cpu", image_size=(8, 8), image_shift_px=4)
     with pytest.raises(FilicError, match="image_shift_px"):
         make_config("cpu", image_shift_px=-1)
+    with pytest.raises(FilicError, match="image_blur_sigma_px"):
+        make_config("cpu", image_blur_sigma_px=4.0)
+
+
+def test_blur_keeps_mean_and_positions_and_smooths() -> None:
+    torch.manual_seed(1)
+    images = torch.zeros(3, 2, 3, 16, 16, dtype=torch.uint8)
+    images[..., 8, 8] = 250  # a point: blurring spreads it around the same pixel
+    assert random_blur(images, 0.0) is images
+    out = random_blur(images, 1.5)
+    assert out.shape == images.shape and out.dtype == torch.uint8
+    flat = out.reshape(6, 3, 16, 16).float()
+    assert all(int(torch.argmax(f[0])) == 8 * 16 + 8 for f in flat)  # the peak stays where it was
+    peaks = flat[:, 0, 8, 8]
+    assert peaks.min() < 250 and len(set(peaks.tolist())) > 1  # blurred, each image by its own width
+    assert (flat.sum(dim=(2, 3)) - 250).abs().max() <= 25 * 0.5 + 1e-6  # mass kept up to rounding (25 taps)
+    flat_image = torch.full((1, 1, 3, 8, 8), 77, dtype=torch.uint8)
+    assert torch.equal(random_blur(flat_image, 2.0), flat_image)  # a uniform image is left alone

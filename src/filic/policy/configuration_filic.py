@@ -95,6 +95,7 @@ class FilicConfig:
     grad_clip_norm: float | None = 10.0
     ema_decay: float = 0.0  # > 0: checkpoints serve an exponential moving average of the weights (policy/ema.py)
     image_shift_px: int = 0  # > 0: training shifts each camera image by up to this many pixels (policy/augment.py)
+    image_blur_sigma_px: float = 0.0  # > 0: training blurs each camera image, sigma U(0, this) pixels
     # normalisation and inference
     std_min: float = 1e-2
     temporal_ensemble_coeff: float = 0.01
@@ -130,6 +131,7 @@ class FilicConfig:
             (self.chunk_size >= 1 and len(self.camera_keys) >= 1, "chunk_size/camera_keys"),
             (0.0 <= self.ema_decay < 1.0, "ema_decay"),
             (0 <= self.image_shift_px < min(self.image_size) // 2, "image_shift_px"),
+            (0.0 <= self.image_blur_sigma_px <= 3.0, "image_blur_sigma_px"),
         ]
         bad = [name for ok, name in checks if not ok]
         if bad:

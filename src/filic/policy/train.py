@@ -31,7 +31,7 @@ from filic.data.lerobot import LeRobotDataset
 from filic.errors import FilicError
 from filic.outputs import prepare_out, progress, summary, write_metrics
 from filic.policy import checkpoint as ckpt
-from filic.policy.augment import random_shift
+from filic.policy.augment import random_blur, random_shift
 from filic.policy.configuration_filic import PRESETS, VARIANT_CUE_KEYS, FilicConfig, make_config
 from filic.policy.dataset import ChunkDataset, StepBatchSampler, check_features, config_for_dataset, split_episodes
 from filic.policy.distributed import DistContext
@@ -332,7 +332,7 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
     for step in progress(range(start, steps), desc="train", total=steps - start):
         batch = _to_device(next(batches), ctx.device)
         torch.manual_seed(_step_seed(seed, step, ctx.rank))
-        batch["images"] = random_shift(batch["images"], cfg.image_shift_px)
+        batch["images"] = random_blur(random_shift(batch["images"], cfg.image_shift_px), cfg.image_blur_sigma_px)
         losses = core.loss(net(batch, use_posterior=True), batch)
         optimizer.zero_grad(set_to_none=True)
         losses["loss"].backward()
