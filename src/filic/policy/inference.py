@@ -52,15 +52,24 @@ class _TorchRunner:
         return out.float().cpu().numpy()[0]
 
 
-def _freezing() -> Any:
-    """Inductor's freezing (weights as constants: pre-packed oneDNN weights, folded BatchNorm), read when a graph
-    is compiled; so only the compiling call needs it (patching it on every tick cost 24 us).
+def _inductor_options(device: torch.device) -> Any:
+    """Inductor's settings for the one compilation, read when a graph is compiled (so only the compiling call
+    needs them; patching them on every tick cost 24 us):
 
-    Set through the config itself: ``torch.compile(options={"freezing": True})`` leaves the weights unpacked
-    (measured with torch 2.15: aten::addmm instead of mkldnn::_linear_pointwise, 1.5x slower at batch 1)."""
+    - freezing: weights as constants, pre-packed for oneDNN, BatchNorm folded. Set through the config itself:
+      ``torch.compile(options={"freezing": True})`` leaves the weights unpacked (measured with torch 2.15:
+      aten::addmm instead of mkldnn::_linear_pointwise, 1.5x slower at batch 1);
+    - on CPU also a C++ wrapper (the graph's kernels called from generated C++, no Python between them):
+      ``paper`` preset, 240x320, bf16, one run of 4 interleaved rounds of 50 ticks, p50 33.1 -> 30.5 ms, p95
+      36.5 -> 32.8 ms, results identical. Not used: Inductor's autotuned C++ GEMM templates
+      (``max_autotune``), a further 2 ms there, gave wrong results for the ``cpu`` preset in fp32 (0.62
+      action std off eager; torch 2.15)."""
     from torch._inductor import config as inductor_config
 
-    return inductor_config.patch(freezing=True)
+    options: dict[str, Any] = {"freezing": True}
+    if device.type == "cpu":
+        options["cpp_wrapper"] = True
+    return inductor_config.patch(**options)
 
 
 class _OnnxRunner:
@@ -133,7 +142,7 @@ class FilicPolicy:
         dummy = self.inputs(obs)  # the very layout (strides included) that act() hands to the compiled graph
         log.info("compiling the %s policy with torch.compile (tens of seconds, once per process)", cfg.preset)
         try:
-            with _freezing():  # the only compilation: act() passes this very layout (tested, no recompiles)
+            with _inductor_options(self._run.device):  # the only compilation: act() gets this layout (tested)
                 self._run(dummy)
         except Exception as exc:  # Inductor needs a working C++ compiler; say so in one line
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
