@@ -7,8 +7,8 @@ EE target (A,), same units and frame as the dataset's ``action`` (EE position in
 Backends: ``torch`` (fp32, or ``precision="bf16"``: body cast to bfloat16 with channels-last convolutions,
 normalisers and action head kept float32; fast on AMX / AVX512-BF16 CPUs; the model passed in is converted;
 ``compile=True`` adds ``torch.compile`` with Inductor's freezing: weights pre-packed for oneDNN once, BatchNorm
-folded, element-wise ops fused, and on CPU a C++ wrapper around the kernels; it compiles for the policy's input shapes at construction, tens of seconds,
-cached by Inductor across processes),
+folded, element-wise ops fused, and on CPU a C++ wrapper around the kernels; it compiles for the policy's
+input shapes at construction, tens of seconds, cached by Inductor across processes),
 ``onnx`` (onnxruntime on the exported graph, optionally int8-quantised), ``auto`` (onnx on CPU when
 onnxruntime imports, else torch).
 """
