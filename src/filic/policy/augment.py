@@ -35,8 +35,8 @@ def random_blur(images: torch.Tensor, max_sigma: float) -> torch.Tensor:
         return images
     b, n, c, h, w = images.shape
     flat = images.reshape(b * n, c, h, w).float()
-    sigma = torch.rand(b * n) * max_sigma
-    taps = torch.arange(-2, 3, dtype=torch.float32)
+    sigma = torch.rand(b * n, device=images.device) * max_sigma
+    taps = torch.arange(-2, 3, dtype=torch.float32, device=images.device)
     kernel = torch.exp(-0.5 * (taps[None, :] / sigma.clamp(min=1e-3)[:, None]) ** 2)
     kernel = kernel / kernel.sum(dim=1, keepdim=True)  # (b*n, 5); sigma -> 0 gives the identity tap
     x = F.pad(flat, (2, 2, 2, 2), mode="reflect").reshape(1, b * n * c, h + 4, w + 4)
