@@ -1,4 +1,5 @@
-"""Random-shift augmentation: each image is an edge-padded crop of itself, offsets differ, draws follow the seed."""
+"""Training augmentations: a shifted image is an edge-padded crop of itself (offsets differ, draws follow the seed);
+a blurred one keeps its peak and its mass."""
 
 from __future__ import annotations
 

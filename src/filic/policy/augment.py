@@ -29,8 +29,9 @@ def random_shift(images: torch.Tensor, pad: int) -> torch.Tensor:
 
 def random_blur(images: torch.Tensor, max_sigma: float) -> torch.Tensor:
     """uint8 (B, n, 3, H, W) -> uint8, every (sample, camera) image blurred by a Gaussian of its own standard
-    deviation drawn uniformly from [0, max_sigma] pixels (5x5 kernel, edges reflected); ``max_sigma`` 0
-    returns the input itself. Positions are unchanged, unlike :func:`random_shift`."""
+    deviation drawn uniformly from [0, max_sigma] pixels (separable 5x5 kernel, edges reflected; the kernel
+    ends at ±2 px, so widths above about 1 px are truncated Gaussians); ``max_sigma`` 0 returns the input
+    itself. Positions are unchanged, unlike :func:`random_shift`."""
     if max_sigma <= 0:
         return images
     b, n, c, h, w = images.shape
