@@ -28,6 +28,7 @@ ROUTES: dict[tuple[str, ...], tuple[str, str]] = {
     ("bench", "policy"): ("filic.policy.bench:main", "policy tick latency per preset and backend"),
     ("control", "faults"): ("filic.control.faults:main", "fault-injection suite of the inner loop"),
     ("collect",): ("filic.teleop.collect:main", "record demonstrations as a LeRobotDataset v3.0"),
+    ("dagger",): ("filic.teleop.dagger:main", "the expert relabels a policy's rollouts (one DAgger round)"),
     ("dataset", "check"): ("filic.data.check:main", "validate a LeRobotDataset v3.0 folder"),
     ("view",): ("filic.data.view:main", "picture and rerun .rrd of one episode"),
     ("train",): ("filic.policy.train:main", "train a FILIC policy (also under torchrun)"),

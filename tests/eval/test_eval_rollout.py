@@ -70,3 +70,50 @@ def test_eval_renders_the_cameras_as_the_training_data_was_rendered(tiny_run, tm
     _, env = rollout._worker_setup(str(old), "default", "torch", False)
     assert env.cameras.supersample == 1
     rollout._CACHE.clear()
+
+
+def test_dagger_appends_relabelled_policy_rollouts_and_resumes(tiny_run, tmp_path, capsys):
+    """`filic dagger`: the policy drives, the expert labels; the demonstrations stay as they were."""
+    import numpy as np
+
+    from filic.data.lerobot import LeRobotDataset
+
+    demos, out = tiny_run.parent / "ds", tmp_path / "dagger"
+    args = ["dagger", "--checkpoint", str(tiny_run), "--demos", str(demos), "--out", str(out), "--workers", "1",
+            "--backend", "torch", "--episodes"]
+    assert main([*args, "1"]) == 0
+    ds, before = LeRobotDataset.open(out), LeRobotDataset.open(demos)
+    assert ds.num_episodes == before.num_episodes + 1
+    np.testing.assert_array_equal(ds.episode(0)["action"], before.episode(0)["action"])
+    meta = ds.episode_meta(before.num_episodes)
+    assert meta["dagger_rollout"] == 0 and isinstance(meta["policy_success"], bool)
+    record = json.loads((out / "meta" / "filic_collection.json").read_text())
+    assert record["episodes"] == before.num_episodes and record["dagger"]["episodes"] == 1
+    assert record["dagger"]["rollouts"][0]["seed"] == 200_000
+    rollout = ds.episode(before.num_episodes)
+    # the labels are the expert's, not the executed commands: a 20-step policy does not command like the expert
+    assert record["dagger"]["rollouts"][0]["label_gap_mm_median"] > 0.0
+    assert len(rollout["action"]) == record["dagger"]["rollouts"][0]["steps"]
+    # resume: one more rollout; the first stays as it was
+    assert main([*args, "2"]) == 0
+    ds = LeRobotDataset.open(out)
+    assert ds.num_episodes == before.num_episodes + 2
+    np.testing.assert_array_equal(ds.episode(before.num_episodes)["action"], rollout["action"])
+    assert main(["dataset", "check", str(out)]) == 0
+    # the result trains like any recording
+    assert main(["train", "--dataset", str(out), "--variant", "pos_ef", "--preset", "cpu", "--out",
+                 str(tmp_path / "run"), "--steps", "2", "--val-every", "0", "--val-fraction", "0.2", *TINY]) == 0
+    # another checkpoint's rollouts do not go into the same folder; missing inputs are one-line errors
+    capsys.readouterr()
+    other = tmp_path / "run"
+    assert main(["dagger", "--checkpoint", str(other), "--demos", str(demos), "--out", str(out), "--episodes", "3",
+                 "--workers", "1", "--backend", "torch"]) == 2
+    assert "holds rollouts of" in capsys.readouterr().err
+    assert main(["dagger", "--checkpoint", str(tiny_run), "--demos", str(tmp_path / "nope"), "--out",
+                 str(tmp_path / "x"), "--episodes", "1"]) == 2
+    (tmp_path / "x").mkdir()
+    (tmp_path / "x" / "notes.txt").write_text("mine")
+    assert main([*args[:6], str(tmp_path / "x"), *args[7:], "1"]) == 2  # a folder that is not a dataset
+    assert (tmp_path / "x" / "notes.txt").read_text() == "mine"
+    assert main(["dagger", "--checkpoint", str(tiny_run), "--demos", str(tmp_path), "--out", str(tmp_path / "y"),
+                 "--episodes", "1"]) == 2

@@ -19,6 +19,12 @@ Strategy (the expert knows the true hole position, the way a person sees it, but
    contact stops it); done when the success test holds.
 
 Actions are commanded targets (m, world), never measured poses.
+
+DAgger (``filic dagger``): after ``follow(command)`` the expert labels a state another controller (a policy)
+reached. It goes on from that command instead of its own last target, and its phase follows what it sees: a
+command already below the hover height moves sideways (no climb back), the peg resting on the face with the
+command below it (or a press above 1.5 N) starts the search,
+a peg in the mouth inserts, and a command that leads the peg by more than 4 mm on the face is pulled back.
 """
 
 from __future__ import annotations
@@ -68,6 +74,26 @@ class ScriptedExpert:
         self._stalled = 0
         self._servo = np.zeros(2)  # visual correction of the inner loop's steady-state error (m)
         self._align_steps = 0
+        self._following = False
+
+    def follow(self, command: np.ndarray) -> None:
+        """Go on from ``command`` (m, world), the target the robot actually executed, not the expert's own."""
+        self.target = np.array(command, dtype=float)
+        self._following = True
+
+    def _observed_phase(self, tip: np.ndarray, press: float) -> None:
+        """DAgger: jump to the phase that the state shows (contact or mouth), whatever the episode's history."""
+        if self.phase in ("approach", "align", "descend"):
+            assert self.target is not None
+            above_mouth = tip[2] > BLOCK_TOP_M - 0.001
+            pressing = press > 1.5 or self.target[2] < tip[2] - 0.0015  # a light press is contact enough
+            if above_mouth and tip[2] < BLOCK_TOP_M + 0.0005 and pressing:
+                self.contact_z = float(tip[2])
+                self.phase = "search"
+                self._event("touch")
+            elif tip[2] < BLOCK_TOP_M - 0.003:
+                self.phase = "insert"
+                self._event("insertion")
 
     def _move_towards(self, goal: np.ndarray, speed: float) -> bool:
         """Advance the target towards ``goal`` at ``speed``; True once it is there."""
@@ -95,14 +121,21 @@ class ScriptedExpert:
             # a person watches the peg, not the command: integrate the aiming error of the measured tip
             self._servo = np.clip(self._servo + 0.3 * (self.aim_xy - tip[:2]), -0.004, 0.004)
         aim = self.aim_xy + self._servo
+        if self._following:
+            self._observed_phase(tip, press)
         if self.phase == "approach":
             hover = np.array([*aim, BLOCK_TOP_M + cfg.hover_m])
+            low = self._following and self.target[2] < hover[2]
+            if low:  # a policy already below the hover height: come over the aim sideways, then descend
+                hover[2] = self.target[2]
             if self._move_towards(hover, cfg.approach_speed):
-                self.phase = "align"
+                self.phase = "descend" if low else "align"
                 self._align_steps = 0
         elif self.phase == "align":  # sink slowly until the peg is over the aim point (or 0.4 s passed)
             self._align_steps += 1
             z = BLOCK_TOP_M + cfg.hover_m - cfg.align_speed * OUTER_DT * self._align_steps
+            if self._following:  # never lift a command that is already lower; keep it sinking
+                z = min(z, float(self.target[2]) - cfg.align_speed * OUTER_DT)
             self.target = np.array([*aim, z])
             if np.linalg.norm(self.aim_xy - tip[:2]) < 0.0002 or self._align_steps >= 10:
                 self.phase = "descend"
@@ -135,6 +168,11 @@ class ScriptedExpert:
             lead = self.target[:2] + step_xy - tip[:2]
             if np.linalg.norm(lead) > 0.004:  # never let the command run more than 4 mm ahead of the peg
                 step_xy = np.zeros(2)
+                if self._following:  # someone else's command ran ahead: bring it back to 4 mm ahead of the peg
+                    ahead = tip[:2] + to_hole / max(dist, 1e-9) * min(dist, 0.004)
+                    back = ahead - self.target[:2]
+                    pull = 2 * cfg.search_speed * OUTER_DT
+                    step_xy = back * min(1.0, pull / max(float(np.linalg.norm(back)), 1e-9))
             self.target = np.array([*(self.target[:2] + step_xy), self.contact_z - cfg.press_depth_m])
             if tip[2] < BLOCK_TOP_M - 0.002:
                 self.phase = "insert"

@@ -1,0 +1,200 @@
+"""``filic dagger``: the expert relabels a policy's own rollouts (DAgger, Ross et al. 2011), one round.
+
+A policy trained on demonstrations drifts off them in closed loop (compounding error): it reaches states no
+demonstration showed. Here the checkpoint's policy drives the simulated arm through the full dual loop, and at
+every tick the scripted expert (``filic.teleop.expert``, in ``follow`` mode: it goes on from the command the
+policy actually executed) says what it would command instead. Each rollout becomes an episode whose
+observations are the policy's and whose ``action`` is the expert's label, successful or not, appended to a copy
+of the demonstrations: train a new policy on the result with ``filic train --dataset OUT``.
+
+Rollout i uses the environment seed ``seed + 200_000 + i``: never a demonstration's (``seed + i``) nor an
+evaluation trial's (100_000 + i). Deterministic whatever the worker count. Each episode is committed
+atomically; run the same command again to resume an interrupted round.
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import os
+import shutil
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from filic.data.collection import collection_path, load_collection
+from filic.errors import FilicError
+from filic.outputs import progress, summary, write_json
+
+DAGGER_SEED = 200_000
+COPIED = ("meta", "data", "videos")  # a LeRobotDataset's own files (not the decoded-frame cache)
+
+
+@dataclass(frozen=True)
+class RolloutJob:
+    """One relabelled policy rollout (picklable, for worker processes)."""
+
+    checkpoint: str
+    rollout: int
+    seed: int
+    profile: str
+    backend: str
+
+
+def run_relabelled_rollout(job: RolloutJob) -> dict[str, Any]:
+    """The policy drives one seeded episode; every frame's ``action`` is the expert's label for that state."""
+    from filic.eval.rollout import _worker_setup
+    from filic.teleop.collect import CAMERA_KEYS, STATE_KEYS
+    from filic.teleop.expert import ScriptedExpert
+
+    policy, env = _worker_setup(job.checkpoint, job.profile, job.backend, False)
+    obs, info = env.reset(seed=job.seed)
+    policy.reset()
+    expert = ScriptedExpert(env.task, corrective=False, rng=np.random.default_rng(job.seed + 7_919))
+    frames = []
+    success = False
+    label_gap = []
+    for _ in range(env.cfg.task.max_steps):
+        label = expert.act(obs["observation.state"], obs["observation.wrench"])
+        command = np.asarray(policy.act(obs), dtype=float)
+        frame = {k: obs[k] for k in (*STATE_KEYS, *CAMERA_KEYS) if k != "action"}
+        frame["action"] = label.astype(np.float32)
+        frames.append(frame)
+        label_gap.append(float(np.linalg.norm(label - command)))
+        obs, _, terminated, truncated, info = env.step(command)
+        expert.follow(command)
+        if terminated or truncated:
+            success = bool(info["success"])
+            break
+    return {
+        "rollout": job.rollout,
+        "seed": job.seed,
+        "policy_success": success,
+        "frames": frames,
+        "events": expert.events,
+        "hole_xy": [float(x) for x in info["hole_xy"]],
+        "label_gap_mm_median": 1000 * float(np.median(label_gap)),
+    }
+
+
+def _results(jobs: list[RolloutJob], workers: int) -> Iterator[dict[str, Any]]:
+    if workers <= 1:
+        for job in jobs:
+            yield run_relabelled_rollout(job)
+        return
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(workers) as pool:
+        try:
+            yield from pool.imap(run_relabelled_rollout, jobs, chunksize=1)
+        except BaseException:
+            pool.terminate()
+            raise
+
+
+def copy_demonstrations(demos: Path, out: Path) -> None:
+    """Copy the dataset at ``demos`` to ``out`` (atomically: a partial copy is never left as ``out``)."""
+    if not (demos / "meta" / "info.json").is_file():
+        raise FilicError(f"no LeRobotDataset at {demos} (meta/info.json missing)")
+    partial = out.with_name(out.name + ".partial")
+    if partial.exists():
+        shutil.rmtree(partial)
+    partial.mkdir(parents=True)
+    for name in COPIED:
+        if (demos / name).is_dir():
+            shutil.copytree(demos / name, partial / name)
+    partial.rename(out)
+
+
+def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed: int, workers: int,
+                   profile: str = "default", backend: str = "auto") -> dict[str, Any]:
+    """Append ``episodes`` relabelled rollouts of ``checkpoint`` to a copy of ``demos`` at ``out`` (resumable)."""
+    from filic.policy.inference import FilicPolicy
+    from filic.teleop.collect import TASK_TEXT, open_writer
+
+    policy = FilicPolicy.load(str(checkpoint), backend=backend)  # clear error now, ONNX export cached once
+    if not (out / "meta" / "info.json").is_file():
+        if out.exists() and any(out.iterdir()):
+            raise FilicError(f"{out} exists and is not a dataset: choose another --out")
+        if out.exists():
+            out.rmdir()
+        copy_demonstrations(demos, out)
+    record = load_collection(out)
+    if not record.get("attempts"):
+        raise FilicError(f"{demos} was not recorded by `filic collect` (no {collection_path(demos).name})")
+    height, width = (int(x) for x in record["image_hw"])
+    image_hw = (height, width)
+    if tuple(policy.config.image_size) != image_hw:
+        raise FilicError(f"the checkpoint sees {tuple(policy.config.image_size)} images, the demonstrations are "
+                         f"{image_hw}")
+    writer = open_writer(out, image_hw, None)  # FilicError unless it holds `filic collect`'s features
+    dagger = record.setdefault("dagger", {"checkpoint": str(checkpoint), "demos": str(demos), "seed": seed,
+                                          "rollouts": []})
+    if dagger["checkpoint"] != str(checkpoint) or int(dagger["seed"]) != seed:
+        raise FilicError(f"{out} holds rollouts of {dagger['checkpoint']} (seed {dagger['seed']}): choose another "
+                         "--out for another checkpoint or seed")
+    demo_episodes = int(record["episodes"])
+    dagger["rollouts"] = [r for r in dagger["rollouts"] if r["episode"] < writer.num_episodes]
+    done = len(dagger["rollouts"])
+    t0 = time.perf_counter()
+    previous = float(dagger.get("seconds") or 0.0)
+    if done < episodes:
+        jobs = [RolloutJob(str(checkpoint), i, seed + DAGGER_SEED + i, profile, backend) for i in range(done, episodes)]
+        bar = progress(_results(jobs, workers), desc="dagger", total=len(jobs))
+        try:
+            for result in bar:
+                for frame in result["frames"]:
+                    writer.add_frame(frame)
+                episode = writer.save_episode(task=TASK_TEXT, extra={
+                    "corrective": None, "dagger_rollout": result["rollout"], "policy_success": result["policy_success"],
+                    "events": [[name, int(step)] for name, step in result["events"]], "hole_xy": result["hole_xy"],
+                })
+                kept = {k: result[k] for k in ("rollout", "seed", "policy_success", "label_gap_mm_median")}
+                dagger["rollouts"].append({**kept, "episode": episode, "steps": len(result["frames"])})
+                dagger["seconds"] = previous + time.perf_counter() - t0
+                _save(out, record, demo_episodes)
+        finally:
+            writer.discard_episode()
+            writer.finalize()
+    else:
+        writer.finalize()
+    return record
+
+
+def _save(out: Path, record: dict[str, Any], demo_episodes: int) -> None:
+    rollouts = record["dagger"]["rollouts"]
+    record["dagger"]["policy_success_rate"] = (sum(r["policy_success"] for r in rollouts) / len(rollouts)
+                                               if rollouts else None)
+    record["dagger"]["episodes"] = len(rollouts)
+    record["episodes"] = demo_episodes  # the demonstrations' count; rollouts are counted under "dagger"
+    write_json(collection_path(out), record)
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="filic dagger", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--checkpoint", required=True, help="the policy to roll out (a run or checkpoint folder)")
+    parser.add_argument("--demos", required=True, help="the demonstrations it was trained on (copied to --out)")
+    parser.add_argument("--out", required=True, help="new dataset: the demonstrations plus the relabelled rollouts")
+    parser.add_argument("--episodes", type=int, default=50, help="relabelled rollouts to append")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--workers", type=int, default=max(1, min(2, os.cpu_count() or 1)))
+    parser.add_argument("--profile", default="default")
+    parser.add_argument("--backend", default="auto", choices=["auto", "torch", "onnx"])
+    args = parser.parse_args(argv)
+    if args.episodes < 1 or args.workers < 1:
+        raise FilicError("--episodes and --workers must be at least 1")
+    for what, path in (("checkpoint", args.checkpoint), ("demonstrations", args.demos)):
+        if not Path(path).exists():
+            raise FilicError(f"{what} not found: {path}")
+    out = Path(args.out)
+    record = collect_dagger(out, Path(args.demos), Path(args.checkpoint), args.episodes, args.seed, args.workers,
+                            args.profile, args.backend)
+    d = record["dagger"]
+    rate = d.get("policy_success_rate")
+    summary(f"dagger: {d['episodes']} relabelled rollouts appended to {record['episodes']} demonstrations (policy "
+            f"success in them {'n/a' if rate is None else f'{100 * rate:.0f}%'}, {d.get('seconds', 0):.0f} s) -> {out}")
+    return 0
