@@ -5,6 +5,11 @@ with identical seeds and hyperparameters, 50 seeded trials each through the full
 ``report.md`` (our table beside the paper's 68.0 / 80.0 / 90.0 %, Wilson intervals, Fisher's exact test and a
 Newcombe interval for every pair), ``table2.png`` and ``metrics.json``. Every stage is resumable: a dataset,
 a finished run or a finished evaluation in OUT is reused, so an interrupted experiment continues.
+
+``--dagger-episodes N`` adds one DAgger round per training, the same for every variant (beyond the paper): the
+expert relabels N rollouts of the trained policy (``filic dagger``), a new policy is trained on the
+demonstrations plus those rollouts with the same seed and hyperparameters, and evaluated on the same trials.
+The report gives both tables, and the gain of the round with its interval.
 """
 
 from __future__ import annotations
@@ -80,6 +85,13 @@ def ensure_eval(run: Path, out: Path, trials: int, workers: int, execution: str 
     return metrics
 
 
+def ensure_dagger(run: Path, demos: Path, root: Path, episodes: int, seed: int, workers: int) -> dict[str, Any]:
+    """One DAgger round's dataset: ``demos`` plus ``episodes`` relabelled rollouts of ``run`` (resumable)."""
+    from filic.teleop.dagger import collect_dagger
+
+    return collect_dagger(root, demos, run, episodes, seed, workers)
+
+
 def seed_suffix(k: int) -> str:
     """Folder suffix of the k-th training seed (the first keeps the plain names, as before seeds existed)."""
     return "" if k == 0 else f"_seed{k}"
@@ -98,7 +110,8 @@ def pool_evaluations(evals: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def _bar_chart(path: Path, results: dict[str, dict[str, Any]], title: str) -> None:
+def _bar_chart(path: Path, results: dict[str, dict[str, Any]], title: str,
+               dagger: dict[str, dict[str, Any]] | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -106,12 +119,17 @@ def _bar_chart(path: Path, results: dict[str, dict[str, Any]], title: str) -> No
     import numpy as np
 
     x = np.arange(len(results))
-    ours = [100 * r["success_rate"] for r in results.values()]
-    low = [100 * (r["success_rate"] - r["ci95"][0]) for r in results.values()]
-    high = [100 * (r["ci95"][1] - r["success_rate"]) for r in results.values()]
+    groups = [("FILIC (this repo, simulation)", results)]
+    if dagger:
+        groups.append(("FILIC + one DAgger round", dagger))
+    width = 0.8 / (len(groups) + 1)
     fig, ax = plt.subplots(figsize=(6.4, 3.8))
-    ax.bar(x - 0.18, ours, 0.36, yerr=[low, high], capsize=4, label="FILIC (this repo, simulation)")
-    ax.bar(x + 0.18, [PAPER[v] for v in results], 0.36, label="paper, Table II", alpha=0.6)
+    for g, (label, rates) in enumerate(groups):
+        ours = [100 * rates[v]["success_rate"] for v in results]
+        low = [100 * (rates[v]["success_rate"] - rates[v]["ci95"][0]) for v in results]
+        high = [100 * (rates[v]["ci95"][1] - rates[v]["success_rate"]) for v in results]
+        ax.bar(x + (g - len(groups) / 2) * width, ours, width, yerr=[low, high], capsize=4, label=label)
+    ax.bar(x + len(groups) / 2 * width, [PAPER[v] for v in results], width, label="paper, Table II", alpha=0.6)
     ax.set_xticks(x, [LABELS[v] for v in results], fontsize=8)
     ax.set_ylabel("success rate (%)")
     ax.set_ylim(0, 105)
@@ -131,7 +149,7 @@ def _rate_cell(r: dict[str, Any]) -> str:
 def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dict[str, dict[str, float]],
                  header: str, runs: dict[str, dict[str, Any]],
                  ensembled: dict[str, dict[str, Any]] | None = None,
-                 leakage: dict[str, list[float]] | None = None) -> Path:
+                 leakage: dict[str, list[float]] | None = None, dagger: dict[str, Any] | None = None) -> Path:
     """``report.md``: our table beside the paper's, intervals, tests, training figures."""
     lines = [f"# Table II in simulation\n\n{header}\n",
              "| proprioceptive input | ours: success (95% Wilson CI) | successes | paper | mean time (s) | "
@@ -160,6 +178,8 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
         lines.append(f"| {name} | {100 * c['difference']:+.1f} | {100 * c['ci95_low']:+.1f} to "
                      f"{100 * c['ci95_high']:+.1f} | {c['fisher_p']:.3f} |")
     lines += _failure_lines(results)
+    if dagger:
+        lines += _dagger_lines(results, dagger)
     if leakage:
         lines += _leakage_lines(leakage)
     lines += ["", "## Training", "",
@@ -176,6 +196,39 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
     path = out / "report.md"
     path.write_text("\n".join(lines))
     return path
+
+
+def _dagger_lines(results: dict[str, dict[str, Any]], dagger: dict[str, Any]) -> list[str]:
+    """The report's section on the DAgger round: the second table, its gains, and the rollouts' own success."""
+    lines = ["", "## After one DAgger round (beyond the paper)", "",
+             f"The expert relabelled {dagger['episodes']} rollouts of each trained policy (`filic dagger`: the policy "
+             "drives, the expert says what it would command from the policy's own command); each variant was "
+             "trained again on the demonstrations plus its own relabelled rollouts, with the same seed and "
+             "hyperparameters, and evaluated on the same trials.", "",
+             "| proprioceptive input | after DAgger (95% CI) | successes | policy success in its rollouts | "
+             "gain over demonstrations only (pp, Newcombe 95% CI, Fisher p) |", "|---|---|---|---|---|"]
+    for v, r in dagger["results"].items():
+        base = results[v]
+        c = compare_rates(base["successes"], base["trials"], r["successes"], r["trials"])
+        rollouts = ", ".join(f"{100 * x:.0f}%" for x in dagger["rollout_success"][v])
+        lines.append(f"| {LABELS[v]} | {_rate_cell(r)} | {r['successes']}/{r['trials']} | {rollouts} | "
+                     f"{100 * c['difference']:+.1f} ({100 * c['ci95_low']:+.1f} to {100 * c['ci95_high']:+.1f}), "
+                     f"p = {c['fisher_p']:.3f} |")
+    lines += ["", "| comparison after DAgger | difference (pp) | 95% CI (Newcombe) | Fisher exact p |",
+              "|---|---|---|---|"]
+    for name, c in dagger["comparisons"].items():
+        lines.append(f"| {name} | {100 * c['difference']:+.1f} | {100 * c['ci95_low']:+.1f} to "
+                     f"{100 * c['ci95_high']:+.1f} | {c['fisher_p']:.3f} |")
+    return lines
+
+
+def _comparisons(results: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:
+    """Every pair of variants: difference, Newcombe interval, Fisher's exact p."""
+    out = {}
+    for a, b in (("pos", "pos_jt"), ("pos", "pos_ef"), ("pos_jt", "pos_ef")):
+        ra, rb = results[a], results[b]
+        out[f"{b} vs {a}"] = compare_rates(ra["successes"], ra["trials"], rb["successes"], rb["trials"])
+    return out
 
 
 def _failure_lines(results: dict[str, dict[str, Any]]) -> list[str]:
@@ -251,7 +304,8 @@ def _leakage_lines(leak: dict[str, list[float]]) -> list[str]:
 
 
 def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | None, seed: int, workers: int,
-               dataset: Path | None, image_size: str, ensemble_too: bool = True, seeds: int = 1) -> dict[str, Any]:
+               dataset: Path | None, image_size: str, ensemble_too: bool = True, seeds: int = 1,
+               dagger_episodes: int = 0) -> dict[str, Any]:
     t0 = time.perf_counter()
     previous = _previous_invocations(out / "metrics.json")
     stage_s: dict[str, float] = {}
@@ -278,10 +332,24 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
             evals = [timed(f"eval {n} (ensembling)", ensure_eval, out / "runs" / n, out / "eval_ensemble" / n,
                            trials, workers, "ensemble") for n in names]
             ensembled[v] = pool_evaluations(evals)
-    comparisons = {}
-    for a, b in (("pos", "pos_jt"), ("pos", "pos_ef"), ("pos_jt", "pos_ef")):
-        ra, rb = results[a], results[b]
-        comparisons[f"{b} vs {a}"] = compare_rates(ra["successes"], ra["trials"], rb["successes"], rb["trials"])
+    comparisons = _comparisons(results)
+    dagger: dict[str, Any] | None = None
+    if dagger_episodes > 0:
+        dagger = {"episodes": dagger_episodes, "results": {}, "rollout_success": {}}
+        for v in VARIANTS:
+            evals, rollout_success = [], []
+            for k in range(seeds):
+                name = v + seed_suffix(k)
+                record = timed(f"dagger {name}", ensure_dagger, out / "runs" / name, data_root, out / "dagger" / name,
+                               dagger_episodes, seed + k, workers)
+                rollout_success.append(record["dagger"]["policy_success_rate"])
+                runs[f"{name}_dagger"] = timed(f"train {name}_dagger", ensure_run, out / "dagger" / name,
+                                               out / "runs" / f"{name}_dagger", v, preset, steps, seed + k)
+                evals.append(timed(f"eval {name}_dagger", ensure_eval, out / "runs" / f"{name}_dagger",
+                                   out / "eval" / f"{name}_dagger", trials, workers))
+            dagger["results"][v] = pool_evaluations(evals)
+            dagger["rollout_success"][v] = rollout_success
+        dagger["comparisons"] = _comparisons(dagger["results"])
     leak = cue_leakage(data_root, seed)
     seconds = time.perf_counter() - t0
     invocations = [*previous, {"seconds": round(seconds, 1), "stages": stage_s}]
@@ -294,15 +362,18 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
               f"force-guided corrections, {collection.get('single_shot_episodes')} single-shot; expert success "
               f"{100 * (collection.get('expert_success_rate') or 0):.1f}%), preset `{preset}`, {trials} seeded trials "
               f"per training (the same trial seeds for every variant), identical seeds and hyperparameters, "
-              f"{seeds} training seed(s) per variant{' (trials pooled over the seeds)' if seeds > 1 else ''}. "
+              f"{seeds} training seed(s) per variant{' (trials pooled over the seeds)' if seeds > 1 else ''}"
+              f"{f', plus one DAgger round of {dagger_episodes} relabelled rollouts per training' if dagger else ''}. "
               f"Wall time of this invocation: {seconds / 60:.1f} min (minutes per stage: {ran}; stages already "
               f"finished in OUT are reused).{history}")
-    _bar_chart(out / "table2.png", results, f"Table II in simulation ({preset} preset, {trials} trials each)")
-    write_report(out, results, comparisons, header, runs, ensembled, leak)
+    _bar_chart(out / "table2.png", results, f"Table II in simulation ({preset} preset, {trials} trials each)",
+               dagger["results"] if dagger else None)
+    write_report(out, results, comparisons, header, runs, ensembled, leak, dagger)
     metrics: dict[str, Any] = {**results, "demos": collection.get("episodes"), "preset": preset,
                                "comparisons": comparisons, "trials": trials, "seeds": seeds, "seconds": seconds,
                                "invocations": invocations, "cue_leakage_r2": leak,
-                               "paper": PAPER, "execution": "chunk", "with_temporal_ensembling": ensembled}
+                               "paper": PAPER, "execution": "chunk", "with_temporal_ensembling": ensembled,
+                               "dagger": dagger}
     write_metrics(out, metrics)
     write_json(out / "runs.json", runs)
     return metrics
@@ -335,16 +406,23 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--image-size", default=None, help="camera HxW of a collected dataset (preset default)")
     parser.add_argument("--seeds", type=int, default=1,
                         help="training seeds per variant (seed, seed+1, ...); their trials are pooled")
+    parser.add_argument("--dagger-episodes", type=int, default=0,
+                        help="one DAgger round per training with this many relabelled rollouts (0: the paper's "
+                             "protocol, demonstrations only)")
     parser.add_argument("--no-ensemble-eval", action="store_true",
                         help="skip the second evaluation with ACT's temporal ensembling")
     args = parser.parse_args(argv)
-    if args.demos < 3 or args.trials < 1 or args.seeds < 1:
-        raise FilicError("--demos must be at least 3, --trials and --seeds at least 1")
+    if args.demos < 3 or args.trials < 1 or args.seeds < 1 or args.dagger_episodes < 0:
+        raise FilicError("--demos must be at least 3, --trials and --seeds at least 1, --dagger-episodes at least 0")
     image_size = args.image_size or ("240x320" if args.preset == "paper" else "96x128")
     out = prepare_out(args.out)
     m = run_table2(out, args.preset, args.demos, args.trials, args.steps, args.seed, args.workers,
                    Path(args.dataset) if args.dataset else None, image_size, not args.no_ensemble_eval,
-                   args.seeds)
-    summary("table2: " + ", ".join(f"{v} {100 * m[v]['success_rate']:.0f}%" for v in VARIANTS)
+                   args.seeds, args.dagger_episodes)
+    after = ""
+    if m["dagger"]:
+        after = "; after DAgger " + ", ".join(f"{v} {100 * m['dagger']['results'][v]['success_rate']:.0f}%"
+                                              for v in VARIANTS)
+    summary("table2: " + ", ".join(f"{v} {100 * m[v]['success_rate']:.0f}%" for v in VARIANTS) + after
             + f" (paper 68/80/90%) in {m['seconds'] / 60:.1f} min -> {out}/report.md")
     return 0

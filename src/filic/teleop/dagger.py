@@ -43,15 +43,35 @@ class RolloutJob:
     seed: int
     profile: str
     backend: str
+    image_hw: tuple[int, int]
+
+
+_CACHE: dict[str, Any] = {}
+
+
+def _worker_setup(job: RolloutJob) -> tuple[Any, Any]:
+    """The policy and an environment that renders as the demonstrations were rendered (cached per process)."""
+    import torch
+
+    torch.set_num_threads(1)
+    key = f"{job.checkpoint}|{job.profile}|{job.backend}|{job.image_hw}"
+    if _CACHE.get("key") != key:
+        from filic.policy.inference import FilicPolicy
+        from filic.sim.env import EnvConfig, PegInHoleEnv
+
+        policy = FilicPolicy.load(job.checkpoint, backend=job.backend)
+        supersample = int(policy.config.extra.get("camera_supersample", 1))
+        env = PegInHoleEnv(EnvConfig(profile=job.profile, image_hw=job.image_hw, camera_supersample=supersample))
+        _CACHE.update(key=key, policy=policy, env=env)
+    return _CACHE["policy"], _CACHE["env"]
 
 
 def run_relabelled_rollout(job: RolloutJob) -> dict[str, Any]:
     """The policy drives one seeded episode; every frame's ``action`` is the expert's label for that state."""
-    from filic.eval.rollout import _worker_setup
     from filic.teleop.collect import CAMERA_KEYS, STATE_KEYS
     from filic.teleop.expert import ScriptedExpert
 
-    policy, env = _worker_setup(job.checkpoint, job.profile, job.backend, False)
+    policy, env = _worker_setup(job)
     obs, info = env.reset(seed=job.seed)
     policy.reset()
     expert = ScriptedExpert(env.task, corrective=False, rng=np.random.default_rng(job.seed + 7_919))
@@ -109,6 +129,15 @@ def copy_demonstrations(demos: Path, out: Path) -> None:
     partial.rename(out)
 
 
+def weights_sha256(checkpoint: Path) -> str:
+    """Identity of a checkpoint's served weights (the same run copied or moved elsewhere has the same)."""
+    import hashlib
+
+    from filic.policy import checkpoint as ckpt
+
+    return hashlib.sha256((ckpt.resolve(checkpoint) / ckpt.MODEL_FILE).read_bytes()).hexdigest()
+
+
 def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed: int, workers: int,
                    profile: str = "default", backend: str = "auto") -> dict[str, Any]:
     """Append ``episodes`` relabelled rollouts of ``checkpoint`` to a copy of ``demos`` at ``out`` (resumable)."""
@@ -127,22 +156,25 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
         raise FilicError(f"{demos} was not recorded by `filic collect` (no {collection_path(demos).name})")
     height, width = (int(x) for x in record["image_hw"])
     image_hw = (height, width)
-    if tuple(policy.config.image_size) != image_hw:
-        raise FilicError(f"the checkpoint sees {tuple(policy.config.image_size)} images, the demonstrations are "
-                         f"{image_hw}")
+    supersample = int(policy.config.extra.get("camera_supersample", 1))
+    if supersample != int(record.get("camera_supersample", 1)):
+        raise FilicError(f"the checkpoint was trained on frames rendered with camera supersample {supersample}, "
+                         f"{demos} with {record.get('camera_supersample', 1)}")
     writer = open_writer(out, image_hw, None)  # FilicError unless it holds `filic collect`'s features
-    dagger = record.setdefault("dagger", {"checkpoint": str(checkpoint), "demos": str(demos), "seed": seed,
-                                          "rollouts": []})
-    if dagger["checkpoint"] != str(checkpoint) or int(dagger["seed"]) != seed:
-        raise FilicError(f"{out} holds rollouts of {dagger['checkpoint']} (seed {dagger['seed']}): choose another "
-                         "--out for another checkpoint or seed")
+    weights = weights_sha256(checkpoint)
+    dagger = record.setdefault("dagger", {"checkpoint": str(checkpoint), "weights_sha256": weights,
+                                          "demos": str(demos), "seed": seed, "rollouts": []})
+    if dagger.get("weights_sha256") != weights or int(dagger["seed"]) != seed:
+        raise FilicError(f"{out} holds rollouts of {dagger['checkpoint']} (seed {dagger['seed']}), other weights "
+                         "or another seed: choose another --out")
     demo_episodes = int(record["episodes"])
     dagger["rollouts"] = [r for r in dagger["rollouts"] if r["episode"] < writer.num_episodes]
     done = len(dagger["rollouts"])
     t0 = time.perf_counter()
     previous = float(dagger.get("seconds") or 0.0)
     if done < episodes:
-        jobs = [RolloutJob(str(checkpoint), i, seed + DAGGER_SEED + i, profile, backend) for i in range(done, episodes)]
+        jobs = [RolloutJob(str(checkpoint), i, seed + DAGGER_SEED + i, profile, backend, image_hw)
+                for i in range(done, episodes)]
         bar = progress(_results(jobs, workers), desc="dagger", total=len(jobs))
         try:
             for result in bar:
