@@ -66,3 +66,18 @@ def test_a_peg_in_the_mouth_inserts():
     expert.follow(tip)
     label = expert.act(tip, NO_FORCE)
     assert expert.phase == "insert" and label[2] < tip[2]
+
+
+def test_the_search_goes_on_from_the_experts_own_command_whatever_the_policy_commands():
+    """A peg held by friction while the policy's command stands still: the labels keep creeping towards the hole."""
+    expert = _expert()
+    tip = np.array([HOLE[0] + 0.002, HOLE[1], BLOCK_TOP_M])
+    stuck = np.array([HOLE[0] + 0.0015, HOLE[1], BLOCK_TOP_M - 0.003])
+    expert.act(np.array([0.30, 0.0, 0.10]), NO_FORCE)
+    labels = []
+    for _ in range(8):
+        expert.follow(stuck)
+        labels.append(expert.act(tip, np.array([0, 0, -3.0, 0, 0, 0])))
+    assert expert.phase == "search"
+    assert labels[-1][0] < labels[0][0] - 0.0015  # about 0.3 mm a tick, not "the policy's command + 0.3 mm"
+    assert np.linalg.norm(labels[-1][:2] - tip[:2]) <= 0.004 + 1e-9  # and never more than 4 mm ahead of the peg

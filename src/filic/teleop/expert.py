@@ -21,7 +21,8 @@ Strategy (the expert knows the true hole position, the way a person sees it, but
 Actions are commanded targets (m, world), never measured poses.
 
 DAgger (``filic dagger``): after ``follow(command)`` the expert labels a state another controller (a policy)
-reached. It goes on from that command instead of its own last target, and its phase follows what it sees: a
+reached. It goes on from that command instead of its own last target (but for its search, below), and its phase
+follows what it sees: a
 command already below the hover height moves sideways (no climb back), the peg resting on the face with the
 command below it (or a press above 1.5 N) starts the search,
 a peg in the mouth inserts, and a command that leads the peg by more than 4 mm on the face is pulled back.
@@ -77,9 +78,15 @@ class ScriptedExpert:
         self._following = False
 
     def follow(self, command: np.ndarray) -> None:
-        """Go on from ``command`` (m, world), the target the robot actually executed, not the expert's own."""
-        self.target = np.array(command, dtype=float)
+        """Go on from ``command`` (m, world), the target the robot actually executed, not the expert's own.
+
+        Except in the search: there the expert's progress is its own command's growing lead over a peg that
+        friction holds, which no single observation shows. Relabelled from the policy's command, a stuck peg
+        would get "your command plus 0.3 mm" for ever (measured: such labels teach the policy to stay stuck),
+        so the search goes on from the expert's own last target."""
         self._following = True
+        if self.phase != "search":
+            self.target = np.array(command, dtype=float)
 
     def _observed_phase(self, tip: np.ndarray, press: float) -> None:
         """DAgger: jump to the phase that the state shows (contact or mouth), whatever the episode's history."""
