@@ -117,3 +117,13 @@ def test_dagger_appends_relabelled_policy_rollouts_and_resumes(tiny_run, tmp_pat
     assert (tmp_path / "x" / "notes.txt").read_text() == "mine"
     assert main(["dagger", "--checkpoint", str(tiny_run), "--demos", str(tmp_path), "--out", str(tmp_path / "y"),
                  "--episodes", "1"]) == 2
+
+
+def test_a_dagger_rollout_executes_the_policy_as_eval_does(tiny_run):
+    """Same seed, same checkpoint: the relabelled rollout's trajectory is the evaluation trial's."""
+    from filic.eval.rollout import TrialJob, run_trial
+    from filic.teleop.dagger import RolloutJob, run_relabelled_rollout
+
+    trial = run_trial(TrialJob(str(tiny_run), 0, 12_345, "default", "torch", keep_frames=False))
+    rolled = run_relabelled_rollout(RolloutJob(str(tiny_run), 0, 12_345, "default", "torch", (32, 48)))
+    assert rolled["final_tcp_m"] == trial["final_tcp_m"] and len(rolled["frames"]) == trial["steps"]

@@ -59,7 +59,8 @@ def _worker_setup(job: RolloutJob) -> tuple[Any, Any]:
         from filic.policy.inference import FilicPolicy
         from filic.sim.env import EnvConfig, PegInHoleEnv
 
-        policy = FilicPolicy.load(job.checkpoint, backend=job.backend)
+        # executed as `filic eval` executes it: the newest chunk's first action every tick, no ensembling
+        policy = FilicPolicy.load(job.checkpoint, backend=job.backend, ensemble=False)
         supersample = int(policy.config.extra.get("camera_supersample", 1))
         env = PegInHoleEnv(EnvConfig(profile=job.profile, image_hw=job.image_hw, camera_supersample=supersample))
         _CACHE.update(key=key, policy=policy, env=env)
@@ -97,6 +98,7 @@ def run_relabelled_rollout(job: RolloutJob) -> dict[str, Any]:
         "frames": frames,
         "events": expert.events,
         "hole_xy": [float(x) for x in info["hole_xy"]],
+        "final_tcp_m": [float(x) for x in info.get("tcp_true", np.zeros(3))],
         "label_gap_mm_median": 1000 * float(np.median(label_gap)),
     }
 
