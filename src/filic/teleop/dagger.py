@@ -44,6 +44,7 @@ class RolloutJob:
     profile: str
     backend: str
     image_hw: tuple[int, int]
+    estimator: str = "inverse_dynamics"
 
 
 _CACHE: dict[str, Any] = {}
@@ -54,7 +55,7 @@ def _worker_setup(job: RolloutJob) -> tuple[Any, Any]:
     import torch
 
     torch.set_num_threads(1)
-    key = f"{job.checkpoint}|{job.profile}|{job.backend}|{job.image_hw}"
+    key = f"{job.checkpoint}|{job.profile}|{job.backend}|{job.image_hw}|{job.estimator}"
     if _CACHE.get("key") != key:
         from filic.policy.inference import FilicPolicy
         from filic.sim.env import EnvConfig, PegInHoleEnv
@@ -62,7 +63,8 @@ def _worker_setup(job: RolloutJob) -> tuple[Any, Any]:
         # executed as `filic eval` executes it: the newest chunk's first action every tick, no ensembling
         policy = FilicPolicy.load(job.checkpoint, backend=job.backend, ensemble=False)
         supersample = int(policy.config.extra.get("camera_supersample", 1))
-        env = PegInHoleEnv(EnvConfig(profile=job.profile, image_hw=job.image_hw, camera_supersample=supersample))
+        env = PegInHoleEnv(EnvConfig(profile=job.profile, estimator=job.estimator, image_hw=job.image_hw,
+                                     camera_supersample=supersample))
         _CACHE.update(key=key, policy=policy, env=env)
     return _CACHE["policy"], _CACHE["env"]
 
@@ -141,13 +143,17 @@ def weights_sha256(checkpoint: Path) -> str:
 
 
 def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed: int, workers: int,
-                   profile: str = "default", backend: str = "auto") -> dict[str, Any]:
-    """Append ``episodes`` relabelled rollouts of ``checkpoint`` to a copy of ``demos`` at ``out`` (resumable)."""
+                   backend: str = "auto") -> dict[str, Any]:
+    """Append ``episodes`` relabelled rollouts of ``checkpoint`` to a copy of ``demos`` at ``out`` (resumable).
+
+    The rollouts run on the demonstrations' plant profile and estimator, rendered as they were rendered."""
     from filic.policy.inference import FilicPolicy
     from filic.teleop.collect import TASK_TEXT, open_writer
 
     policy = FilicPolicy.load(str(checkpoint), backend=backend)  # clear error now, ONNX export cached once
     if not (out / "meta" / "info.json").is_file():
+        if not load_collection(demos).get("attempts"):
+            raise FilicError(f"{demos} was not recorded by `filic collect` (no {collection_path(demos).name})")
         if out.exists() and any(out.iterdir()):
             raise FilicError(f"{out} exists and is not a dataset: choose another --out")
         if out.exists():
@@ -155,7 +161,8 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
         copy_demonstrations(demos, out)
     record = load_collection(out)
     if not record.get("attempts"):
-        raise FilicError(f"{demos} was not recorded by `filic collect` (no {collection_path(demos).name})")
+        raise FilicError(f"{out} was not recorded by `filic collect` (no {collection_path(out).name})")
+    profile, estimator = str(record.get("profile", "default")), str(record.get("estimator", "inverse_dynamics"))
     height, width = (int(x) for x in record["image_hw"])
     image_hw = (height, width)
     supersample = int(policy.config.extra.get("camera_supersample", 1))
@@ -175,7 +182,7 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     t0 = time.perf_counter()
     previous = float(dagger.get("seconds") or 0.0)
     if done < episodes:
-        jobs = [RolloutJob(str(checkpoint), i, seed + DAGGER_SEED + i, profile, backend, image_hw)
+        jobs = [RolloutJob(str(checkpoint), i, seed + DAGGER_SEED + i, profile, backend, image_hw, estimator)
                 for i in range(done, episodes)]
         bar = progress(_results(jobs, workers), desc="dagger", total=len(jobs))
         try:
@@ -216,7 +223,6 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--episodes", type=int, default=50, help="relabelled rollouts to append")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=max(1, min(2, os.cpu_count() or 1)))
-    parser.add_argument("--profile", default="default")
     parser.add_argument("--backend", default="auto", choices=["auto", "torch", "onnx"])
     args = parser.parse_args(argv)
     if args.episodes < 1 or args.workers < 1:
@@ -226,7 +232,7 @@ def main(argv: list[str]) -> int:
             raise FilicError(f"{what} not found: {path}")
     out = Path(args.out)
     record = collect_dagger(out, Path(args.demos), Path(args.checkpoint), args.episodes, args.seed, args.workers,
-                            args.profile, args.backend)
+                            args.backend)
     d = record["dagger"]
     rate = d.get("policy_success_rate")
     summary(f"dagger: {d['episodes']} relabelled rollouts appended to {record['episodes']} demonstrations (policy "
