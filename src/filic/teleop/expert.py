@@ -20,12 +20,12 @@ Strategy (the expert knows the true hole position, the way a person sees it, but
 
 Actions are commanded targets (m, world), never measured poses.
 
-DAgger (``filic dagger``): after ``follow(command)`` the expert labels a state another controller (a policy)
-reached. It goes on from that command instead of its own last target (but for its search, below), and its phase
-follows what it sees: a
-command already below the hover height moves sideways (no climb back), the peg resting on the face with the
-command below it (or a press above 1.5 N) starts the search,
-a peg in the mouth inserts, and a command that leads the peg by more than 4 mm on the face is pulled back.
+DAgger (``filic dagger``): after ``follow(command)`` the expert labels a state that another controller (a
+policy) reached. It goes on from the command the robot executed instead of its own last target, except in the
+search (see ``follow``), and its phase follows what it sees: a command already below the hover height moves
+sideways (no climb back), the peg resting on the face with the command below it (or a press above 1.5 N) starts
+the search, a peg in the mouth inserts, and a command that leads the peg by more than 4 mm on the face is pulled
+back.
 """
 
 from __future__ import annotations
