@@ -51,3 +51,16 @@ def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
     assert "After one DAgger round" in report and "gain over demonstrations only" in report
     assert cli_main(argv) == 0  # everything reused
     assert len(json.loads((out / "metrics.json").read_text())["invocations"]) == 2
+
+
+def test_bar_chart_takes_no_successes(tmp_path: Path) -> None:
+    """0 of 50: Wilson's lower bound is 0 up to rounding (7e-18 here), which matplotlib refuses as a negative error."""
+    from filic.eval.stats import wilson_interval
+    from filic.eval.table2 import _bar_chart
+
+    def rate(k: int) -> dict[str, object]:
+        return {"success_rate": k / 50, "ci95": list(wilson_interval(k, 50))}
+
+    results = {"pos": rate(4), "pos_jt": rate(0), "pos_ef": rate(50)}
+    _bar_chart(tmp_path / "t.png", results, "t", dagger={"pos": rate(0), "pos_jt": rate(50), "pos_ef": rate(45)})
+    assert (tmp_path / "t.png").stat().st_size > 0

@@ -126,8 +126,9 @@ def _bar_chart(path: Path, results: dict[str, dict[str, Any]], title: str,
     fig, ax = plt.subplots(figsize=(6.4, 3.8))
     for g, (label, rates) in enumerate(groups):
         ours = [100 * rates[v]["success_rate"] for v in results]
-        low = [100 * (rates[v]["success_rate"] - rates[v]["ci95"][0]) for v in results]
-        high = [100 * (rates[v]["ci95"][1] - rates[v]["success_rate"]) for v in results]
+        # clipped at 0: at 0 or N successes Wilson's bound equals the rate only up to rounding (1e-17)
+        low = [max(0.0, 100 * (rates[v]["success_rate"] - rates[v]["ci95"][0])) for v in results]
+        high = [max(0.0, 100 * (rates[v]["ci95"][1] - rates[v]["success_rate"])) for v in results]
         ax.bar(x + (g - len(groups) / 2) * width, ours, width, yerr=[low, high], capsize=4, label=label)
     ax.bar(x + len(groups) / 2 * width, [PAPER[v] for v in results], width, label="paper, Table II", alpha=0.6)
     ax.set_xticks(x, [LABELS[v] for v in results], fontsize=8)
