@@ -203,7 +203,8 @@ def _dagger_lines(results: dict[str, dict[str, Any]], dagger: dict[str, Any]) ->
     """The report's section on the DAgger round: the second table, its gains, and the rollouts' own success."""
     lines = ["", "## After one DAgger round (beyond the paper)", "",
              f"The expert relabelled {dagger['episodes']} rollouts of each trained policy (`filic dagger`: the policy "
-             "drives, the expert says what it would command from the policy's own command); each variant was "
+             "drives, the expert labels every tick, going on from the policy's command, in the search from its own); "
+             "each variant was "
              "trained again on the demonstrations plus its own relabelled rollouts, with the same seed and "
              "hyperparameters, and evaluated on the same trials.", "",
              "| proprioceptive input | after DAgger (95% CI) | successes | policy success in its rollouts | "
