@@ -60,14 +60,14 @@ def test_eval_renders_the_cameras_as_the_training_data_was_rendered(tiny_run, tm
 
     step = ckpt.resolve(tiny_run)
     assert json.loads((step / ckpt.CONFIG_FILE).read_text())["extra"]["camera_supersample"] == 2
-    _, env = rollout._worker_setup(str(tiny_run), "default", "torch", False)
+    _, env = rollout.worker_setup(str(tiny_run), "default", "torch", False)
     assert env.cameras.supersample == 2
     old = tmp_path / "old"
     shutil.copytree(step, old)
     config = json.loads((old / ckpt.CONFIG_FILE).read_text())
     del config["extra"]["camera_supersample"]
     (old / ckpt.CONFIG_FILE).write_text(json.dumps(config))
-    _, env = rollout._worker_setup(str(old), "default", "torch", False)
+    _, env = rollout.worker_setup(str(old), "default", "torch", False)
     assert env.cameras.supersample == 1
     rollout._CACHE.clear()
 

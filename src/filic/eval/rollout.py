@@ -48,20 +48,24 @@ class TrialJob:
 _CACHE: dict[str, Any] = {}
 
 
-def _worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool) -> tuple[Any, Any]:
+def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
+                  image_hw: tuple[int, int] | None = None,
+                  estimator: str = "inverse_dynamics") -> tuple[Any, Any]:
+    """The policy and its environment, cached per worker process. ``image_hw``: render at this size (a
+    recording's, for ``filic dagger``) instead of the policy's input size; the policy resizes either way."""
     import torch
 
     torch.set_num_threads(1)
-    key = f"{checkpoint}|{profile}|{backend}|{ensemble}"
+    key = f"{checkpoint}|{profile}|{backend}|{ensemble}|{image_hw}|{estimator}"
     if _CACHE.get("key") != key:
         from filic.policy.inference import FilicPolicy
         from filic.sim.env import EnvConfig, PegInHoleEnv
 
         policy = FilicPolicy.load(checkpoint, backend=backend, ensemble=ensemble)
-        height, width = policy.config.image_size
+        height, width = image_hw or policy.config.image_size
         # render as the training data was rendered (checkpoints from before the setting saw point sampling)
         supersample = int(policy.config.extra.get("camera_supersample", 1))
-        env = PegInHoleEnv(EnvConfig(profile=profile, image_hw=(int(height), int(width)),
+        env = PegInHoleEnv(EnvConfig(profile=profile, estimator=estimator, image_hw=(int(height), int(width)),
                                      camera_supersample=supersample))
         first, _ = env.reset(seed=0)
         policy.check_features({k: {"shape": list(np.shape(v))} for k, v in first.items()},
@@ -72,7 +76,7 @@ def _worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool) -
 
 def run_trial(job: TrialJob) -> dict[str, Any]:
     """One seeded evaluation episode."""
-    policy, env = _worker_setup(job.checkpoint, job.profile, job.backend, job.ensemble)
+    policy, env = worker_setup(job.checkpoint, job.profile, job.backend, job.ensemble)
     obs, _ = env.reset(seed=job.seed)
     policy.reset()
     peak = 0.0

@@ -17,7 +17,7 @@ from __future__ import annotations
 import argparse
 import multiprocessing as mp
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -53,6 +53,13 @@ def dataset_features(image_hw: tuple[int, int]) -> dict[str, dict[str, Any]]:
         feats[key] = {"dtype": "video", "shape": [image_hw[0], image_hw[1], 3],
                       "names": ["height", "width", "channels"]}
     return feats
+
+
+def recorded_frame(obs: dict[str, Any], action: np.ndarray) -> dict[str, Any]:
+    """One dataset frame: the observation's recorded keys and ``action`` (the commanded target, m, world)."""
+    frame = {k: obs[k] for k in (*STATE_KEYS, *CAMERA_KEYS) if k != "action"}
+    frame["action"] = np.asarray(action, dtype=np.float32)
+    return frame
 
 
 @dataclass(frozen=True)
@@ -91,9 +98,7 @@ def run_expert_attempt(job: CollectJob) -> dict[str, Any]:
     success = False
     for _ in range(env.cfg.task.max_steps):
         action = expert.act(obs["observation.state"], obs["observation.wrench"])
-        frame = {k: obs[k] for k in (*STATE_KEYS, *CAMERA_KEYS) if k != "action"}
-        frame["action"] = action.astype(np.float32)
-        frames.append(frame)
+        frames.append(recorded_frame(obs, action))
         obs, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
             success = bool(info["success"])
@@ -129,15 +134,16 @@ def _save_collection(root: Path, record: dict[str, Any], seconds: float) -> None
     write_json(collection_path(root), record)
 
 
-def _results(jobs: list[CollectJob], workers: int) -> Iterator[dict[str, Any]]:
+def pool_results(fn: Callable[[Any], dict[str, Any]], jobs: Sequence[Any], workers: int) -> Iterator[dict[str, Any]]:
+    """``fn(job)`` for every job, in order, in ``workers`` spawned processes (in this one when 1)."""
     if workers <= 1:
         for job in jobs:
-            yield run_expert_attempt(job)
+            yield fn(job)
         return
     ctx = mp.get_context("spawn")
     with ctx.Pool(workers) as pool:
         try:
-            yield from pool.imap(run_expert_attempt, jobs, chunksize=1)
+            yield from pool.imap(fn, jobs, chunksize=1)
         except BaseException:
             pool.terminate()
             raise
@@ -192,7 +198,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     bar = progress(range(remaining), desc="collect", total=remaining)
     bar_iter = iter(bar)
     try:
-        for result in _results(jobs, workers):
+        for result in pool_results(run_expert_attempt, jobs, workers):
             saved = False
             episode = None
             if result["success"]:
@@ -252,9 +258,7 @@ def collect_teleop(root: Path, episodes: int, device_name: str, image_hw: tuple[
                     return record
                 action = np.asarray(env.last_obs.target if target is None else target.position, dtype=float)
                 if source.recording:
-                    frame = {k: obs[k] for k in (*STATE_KEYS, *CAMERA_KEYS) if k != "action"}
-                    frame["action"] = action.astype(np.float32)
-                    writer.add_frame(frame)
+                    writer.add_frame(recorded_frame(obs, action))
                 obs, _, terminated, truncated, info = env.step(action)
                 if viewer is not None and viewer.is_running():
                     viewer.sync()

@@ -15,11 +15,9 @@ atomically; run the same command again to resume an interrupted round.
 from __future__ import annotations
 
 import argparse
-import multiprocessing as mp
 import os
 import shutil
 import time
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -47,34 +45,15 @@ class RolloutJob:
     estimator: str = "inverse_dynamics"
 
 
-_CACHE: dict[str, Any] = {}
-
-
-def _worker_setup(job: RolloutJob) -> tuple[Any, Any]:
-    """The policy and an environment that renders as the demonstrations were rendered (cached per process)."""
-    import torch
-
-    torch.set_num_threads(1)
-    key = f"{job.checkpoint}|{job.profile}|{job.backend}|{job.image_hw}|{job.estimator}"
-    if _CACHE.get("key") != key:
-        from filic.policy.inference import FilicPolicy
-        from filic.sim.env import EnvConfig, PegInHoleEnv
-
-        # executed as `filic eval` executes it: the newest chunk's first action every tick, no ensembling
-        policy = FilicPolicy.load(job.checkpoint, backend=job.backend, ensemble=False)
-        supersample = int(policy.config.extra.get("camera_supersample", 1))
-        env = PegInHoleEnv(EnvConfig(profile=job.profile, estimator=job.estimator, image_hw=job.image_hw,
-                                     camera_supersample=supersample))
-        _CACHE.update(key=key, policy=policy, env=env)
-    return _CACHE["policy"], _CACHE["env"]
-
-
 def run_relabelled_rollout(job: RolloutJob) -> dict[str, Any]:
     """The policy drives one seeded episode; every frame's ``action`` is the expert's label for that state."""
-    from filic.teleop.collect import CAMERA_KEYS, STATE_KEYS
+    from filic.eval.rollout import worker_setup
+    from filic.teleop.collect import recorded_frame
     from filic.teleop.expert import ScriptedExpert
 
-    policy, env = _worker_setup(job)
+    # executed as `filic eval` executes it (the newest chunk's first action, no ensembling), rendered as the
+    # demonstrations were rendered
+    policy, env = worker_setup(job.checkpoint, job.profile, job.backend, False, job.image_hw, job.estimator)
     obs, info = env.reset(seed=job.seed)
     policy.reset()
     expert = ScriptedExpert(env.task, corrective=False, rng=np.random.default_rng(job.seed + 7_919))
@@ -84,9 +63,7 @@ def run_relabelled_rollout(job: RolloutJob) -> dict[str, Any]:
     for _ in range(env.cfg.task.max_steps):
         label = expert.act(obs["observation.state"], obs["observation.wrench"])
         command = np.asarray(policy.act(obs), dtype=float)
-        frame = {k: obs[k] for k in (*STATE_KEYS, *CAMERA_KEYS) if k != "action"}
-        frame["action"] = label.astype(np.float32)
-        frames.append(frame)
+        frames.append(recorded_frame(obs, label))
         label_gap.append(float(np.linalg.norm(label - command)))
         obs, _, terminated, truncated, info = env.step(command)
         expert.follow(command)
@@ -103,20 +80,6 @@ def run_relabelled_rollout(job: RolloutJob) -> dict[str, Any]:
         "final_tcp_m": [float(x) for x in info.get("tcp_true", np.zeros(3))],
         "label_gap_mm_median": 1000 * float(np.median(label_gap)),
     }
-
-
-def _results(jobs: list[RolloutJob], workers: int) -> Iterator[dict[str, Any]]:
-    if workers <= 1:
-        for job in jobs:
-            yield run_relabelled_rollout(job)
-        return
-    ctx = mp.get_context("spawn")
-    with ctx.Pool(workers) as pool:
-        try:
-            yield from pool.imap(run_relabelled_rollout, jobs, chunksize=1)
-        except BaseException:
-            pool.terminate()
-            raise
 
 
 def copy_demonstrations(demos: Path, out: Path) -> None:
@@ -148,7 +111,7 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
 
     The rollouts run on the demonstrations' plant profile and estimator, rendered as they were rendered."""
     from filic.policy.inference import FilicPolicy
-    from filic.teleop.collect import TASK_TEXT, open_writer
+    from filic.teleop.collect import TASK_TEXT, open_writer, pool_results
 
     policy = FilicPolicy.load(str(checkpoint), backend=backend)  # clear error now, ONNX export cached once
     if not (out / "meta" / "info.json").is_file():
@@ -176,7 +139,6 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     if dagger.get("weights_sha256") != weights or int(dagger["seed"]) != seed:
         raise FilicError(f"{out} holds rollouts of {dagger['checkpoint']} (seed {dagger['seed']}), other weights "
                          "or another seed: choose another --out")
-    demo_episodes = int(record["episodes"])
     dagger["rollouts"] = [r for r in dagger["rollouts"] if r["episode"] < writer.num_episodes]
     done = len(dagger["rollouts"])
     t0 = time.perf_counter()
@@ -184,7 +146,7 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     if done < episodes:
         jobs = [RolloutJob(str(checkpoint), i, seed + DAGGER_SEED + i, profile, backend, image_hw, estimator)
                 for i in range(done, episodes)]
-        bar = progress(_results(jobs, workers), desc="dagger", total=len(jobs))
+        bar = progress(pool_results(run_relabelled_rollout, jobs, workers), desc="dagger", total=len(jobs))
         try:
             for result in bar:
                 for frame in result["frames"]:
@@ -196,7 +158,7 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
                 kept = {k: result[k] for k in ("rollout", "seed", "policy_success", "label_gap_mm_median")}
                 dagger["rollouts"].append({**kept, "episode": episode, "steps": len(result["frames"])})
                 dagger["seconds"] = previous + time.perf_counter() - t0
-                _save(out, record, demo_episodes)
+                _save(out, record)
         finally:
             writer.discard_episode()
             writer.finalize()
@@ -205,12 +167,12 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     return record
 
 
-def _save(out: Path, record: dict[str, Any], demo_episodes: int) -> None:
+def _save(out: Path, record: dict[str, Any]) -> None:
+    """The record, its ``episodes`` still the demonstrations' count; rollouts are counted under ``dagger``."""
     rollouts = record["dagger"]["rollouts"]
     record["dagger"]["policy_success_rate"] = (sum(r["policy_success"] for r in rollouts) / len(rollouts)
                                                if rollouts else None)
     record["dagger"]["episodes"] = len(rollouts)
-    record["episodes"] = demo_episodes  # the demonstrations' count; rollouts are counted under "dagger"
     write_json(collection_path(out), record)
 
 
