@@ -175,9 +175,7 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
             lines.append(f"| {LABELS[v]} | {_rate_cell(r)} | {r['successes']}/{r['trials']} | {PAPER[v]:.1f}% |")
     lines += ["", "## Differences between variants", "",
               "| comparison | difference (pp) | 95% CI (Newcombe) | Fisher exact p |", "|---|---|---|---|"]
-    for name, c in comparisons.items():
-        lines.append(f"| {name} | {100 * c['difference']:+.1f} | {100 * c['ci95_low']:+.1f} to "
-                     f"{100 * c['ci95_high']:+.1f} | {c['fisher_p']:.3f} |")
+    lines += _comparison_rows(comparisons)
     lines += _failure_lines(results)
     if dagger:
         lines += _dagger_lines(results, dagger)
@@ -218,10 +216,13 @@ def _dagger_lines(results: dict[str, dict[str, Any]], dagger: dict[str, Any]) ->
                      f"p = {c['fisher_p']:.3f} |")
     lines += ["", "| comparison after DAgger | difference (pp) | 95% CI (Newcombe) | Fisher exact p |",
               "|---|---|---|---|"]
-    for name, c in dagger["comparisons"].items():
-        lines.append(f"| {name} | {100 * c['difference']:+.1f} | {100 * c['ci95_low']:+.1f} to "
-                     f"{100 * c['ci95_high']:+.1f} | {c['fisher_p']:.3f} |")
-    return lines
+    return lines + _comparison_rows(dagger["comparisons"])
+
+
+def _comparison_rows(comparisons: dict[str, dict[str, float]]) -> list[str]:
+    """Table rows: comparison, difference (pp), Newcombe 95 % interval, Fisher's exact p."""
+    return [f"| {name} | {100 * c['difference']:+.1f} | {100 * c['ci95_low']:+.1f} to {100 * c['ci95_high']:+.1f} "
+            f"| {c['fisher_p']:.3f} |" for name, c in comparisons.items()]
 
 
 def _comparisons(results: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:

@@ -92,15 +92,20 @@ class ScriptedExpert:
         """DAgger: jump to the phase that the state shows (contact or mouth), whatever the episode's history."""
         if self.phase in ("approach", "align", "descend"):
             assert self.target is not None
-            above_mouth = tip[2] > BLOCK_TOP_M - 0.001
             pressing = press > 1.5 or self.target[2] < tip[2] - 0.0015  # a light press is contact enough
-            if above_mouth and tip[2] < BLOCK_TOP_M + 0.0005 and pressing:
+            self._contact_or_mouth(tip, touching=pressing and tip[2] < BLOCK_TOP_M + 0.0005)
+
+    def _contact_or_mouth(self, tip: np.ndarray, touching: bool) -> None:
+        """Search from the contact height when the peg, above the mouth, is ``touching`` the face; insert when
+        it is 3 mm into the mouth."""
+        if tip[2] > BLOCK_TOP_M - 0.001:
+            if touching:
                 self.contact_z = float(tip[2])
                 self.phase = "search"
                 self._event("touch")
-            elif tip[2] < BLOCK_TOP_M - 0.003:
-                self.phase = "insert"
-                self._event("insertion")
+        elif tip[2] < BLOCK_TOP_M - 0.003:
+            self.phase = "insert"
+            self._event("insertion")
 
     def _move_towards(self, goal: np.ndarray, speed: float) -> bool:
         """Advance the target towards ``goal`` at ``speed``; True once it is there."""
@@ -151,14 +156,7 @@ class ScriptedExpert:
             self._move_towards(goal, cfg.descend_speed)
             lag = self.target[2] - tip[2]
             self._stalled = self._stalled + 1 if lag < -0.006 else 0
-            above_mouth = tip[2] > BLOCK_TOP_M - 0.001
-            if above_mouth and (press > cfg.touch_force_n or self._stalled >= 3):
-                self.contact_z = float(tip[2])
-                self.phase = "search"
-                self._event("touch")
-            elif tip[2] < BLOCK_TOP_M - 0.003:
-                self.phase = "insert"
-                self._event("insertion")
+            self._contact_or_mouth(tip, touching=press > cfg.touch_force_n or self._stalled >= 3)
         elif self.phase == "search":
             assert self.contact_z is not None
             if not any(e[0] == "correction" for e in self.events):
