@@ -109,6 +109,19 @@ def test_dagger_appends_relabelled_policy_rollouts_and_resumes(tiny_run, tmp_pat
     assert main(["dagger", "--checkpoint", str(other), "--demos", str(demos), "--out", str(out), "--episodes", "3",
                  "--workers", "1", "--backend", "torch"]) == 2
     assert "holds rollouts of" in capsys.readouterr().err
+    # a second round: the next policy's rollouts go onto all of the first round's data, with fresh seeds
+    out2 = tmp_path / "round2"
+    assert main(["dagger", "--checkpoint", str(other), "--demos", str(out), "--out", str(out2), "--episodes", "1",
+                 "--workers", "1", "--backend", "torch"]) == 0
+    assert "dagger round 2" in capsys.readouterr().out
+    second = json.loads((out2 / "meta" / "filic_collection.json").read_text())
+    first = json.loads((out / "meta" / "filic_collection.json").read_text())["dagger"]
+    assert second["dagger_previous"] == [first] and second["dagger"]["round"] == 2
+    assert second["dagger"]["rollouts"][0]["seed"] == 200_002 and second["dagger"]["episodes"] == 1
+    ds2 = LeRobotDataset.open(out2)
+    assert ds2.num_episodes == before.num_episodes + 3
+    assert ds2.episode_meta(before.num_episodes + 2)["dagger_round"] == 2
+    np.testing.assert_array_equal(ds2.episode(before.num_episodes)["action"], rollout["action"])
     assert main(["dagger", "--checkpoint", str(tiny_run), "--demos", str(tmp_path / "nope"), "--out",
                  str(tmp_path / "x"), "--episodes", "1"]) == 2
     (tmp_path / "x").mkdir()

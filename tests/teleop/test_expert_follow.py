@@ -39,8 +39,9 @@ def test_a_low_command_moves_sideways_without_climbing_back_to_the_hover_height(
     expert.act(np.array([0.30, 0.0, 0.10]), NO_FORCE)
     command = np.array([HOLE[0] - 0.006, HOLE[1], BLOCK_TOP_M + 0.005])  # below the 12 mm hover, 6 mm short
     expert.follow(command)
-    label = expert.act(command + UP_1MM, NO_FORCE)
-    assert label[2] <= command[2] + 1e-9
+    tip = command + UP_1MM
+    label = expert.act(tip, NO_FORCE)
+    assert label[2] <= tip[2] + 1e-9  # never lifts the peg back to the hover height (12 mm above the block)
     assert label[0] > command[0]  # towards the hole
     for _ in range(5):
         expert.follow(label)
@@ -81,3 +82,20 @@ def test_the_search_goes_on_from_the_experts_own_command_whatever_the_policy_com
     assert expert.phase == "search"
     assert labels[-1][0] < labels[0][0] - 0.0015  # about 0.3 mm a tick, not "the policy's command + 0.3 mm"
     assert np.linalg.norm(labels[-1][:2] - tip[:2]) <= 0.004 + 1e-9  # and never more than 4 mm ahead of the peg
+
+
+def test_the_approach_leads_the_peg_as_the_experts_own_approach_whatever_the_policy_commands():
+    """A still arm whose policy commands almost no lead (the copycat fixed point): the label leads the peg by the
+    expert's own 4.7 mm, not "the policy's command plus one step"."""
+    start = np.array([0.30, 0.0, 0.10])
+    own = _expert()
+    own_labels = [own.act(start, NO_FORCE) for _ in range(3)]
+    expert = _expert()
+    expert.act(start, NO_FORCE)
+    for _ in range(5):
+        expert.follow(start + np.array([0.0005, 0.0, 0.0]))  # 0.5 mm ahead, standing still
+        label = expert.act(start, NO_FORCE)
+    assert expert.phase == "approach"
+    assert abs(np.linalg.norm(label - start) - 0.0047) < 1e-9
+    hover_dir = own_labels[-1] - start
+    assert np.dot(label - start, hover_dir) > 0.99 * np.linalg.norm(label - start) * np.linalg.norm(hover_dir)

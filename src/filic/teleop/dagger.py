@@ -7,9 +7,13 @@ policy actually executed) says what it would command instead. Each rollout becom
 observations are the policy's and whose ``action`` is the expert's label, successful or not, appended to a copy
 of the demonstrations: train a new policy on the result with ``filic train --dataset OUT``.
 
-Rollout i uses the environment seed ``seed + 200_000 + i``: never a demonstration's (``seed + i``) nor an
-evaluation trial's (100_000 + i). Deterministic whatever the worker count. Each episode is committed
-atomically; run the same command again to resume an interrupted round.
+Rounds: ``--demos`` may itself be the result of a round (DAgger aggregates every round's data): the next
+policy's rollouts are appended to all of it, and the earlier rounds' records are kept under ``dagger_previous``.
+
+Rollout i of a round uses the environment seed ``seed + 200_000 + k + i``, k the rollouts of the earlier rounds:
+never a demonstration's (``seed + i``), an evaluation trial's (100_000 + i) or an earlier round's. Deterministic
+whatever the worker count. Each episode is committed atomically; run the same command again to resume an
+interrupted round.
 """
 
 from __future__ import annotations
@@ -83,7 +87,9 @@ def run_relabelled_rollout(job: RolloutJob) -> dict[str, Any]:
 
 
 def copy_demonstrations(demos: Path, out: Path) -> None:
-    """Copy the dataset at ``demos`` to ``out`` (atomically: a partial copy is never left as ``out``)."""
+    """Copy the dataset at ``demos`` to ``out`` (atomically: a partial copy is never left as ``out``).
+
+    A round's result copied for the next round: its round's record moves to ``dagger_previous``."""
     if not (demos / "meta" / "info.json").is_file():
         raise FilicError(f"no LeRobotDataset at {demos} (meta/info.json missing)")
     partial = out.with_name(out.name + ".partial")
@@ -93,7 +99,16 @@ def copy_demonstrations(demos: Path, out: Path) -> None:
     for name in COPIED:
         if (demos / name).is_dir():
             shutil.copytree(demos / name, partial / name)
+    record = load_collection(partial)
+    if "dagger" in record:
+        record["dagger_previous"] = [*record.get("dagger_previous", []), record.pop("dagger")]
+        write_json(collection_path(partial), record)
     partial.rename(out)
+
+
+def earlier_rollouts(record: dict[str, Any]) -> int:
+    """Rollouts of the rounds before the current one (their seeds are not used again)."""
+    return sum(len(r["rollouts"]) for r in record.get("dagger_previous", []))
 
 
 def weights_sha256(checkpoint: Path) -> str:
@@ -140,11 +155,12 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
         raise FilicError(f"{out} holds rollouts of {dagger['checkpoint']} (seed {dagger['seed']}), other weights "
                          "or another seed: choose another --out")
     dagger["rollouts"] = [r for r in dagger["rollouts"] if r["episode"] < writer.num_episodes]
-    done = len(dagger["rollouts"])
+    dagger["round"] = len(record.get("dagger_previous", [])) + 1
+    done, first_seed = len(dagger["rollouts"]), seed + DAGGER_SEED + earlier_rollouts(record)
     t0 = time.perf_counter()
     previous = float(dagger.get("seconds") or 0.0)
     if done < episodes:
-        jobs = [RolloutJob(str(checkpoint), i, seed + DAGGER_SEED + i, profile, backend, image_hw, estimator)
+        jobs = [RolloutJob(str(checkpoint), i, first_seed + i, profile, backend, image_hw, estimator)
                 for i in range(done, episodes)]
         bar = progress(pool_results(run_relabelled_rollout, jobs, workers), desc="dagger", total=len(jobs))
         try:
@@ -152,8 +168,9 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
                 for frame in result["frames"]:
                     writer.add_frame(frame)
                 episode = writer.save_episode(task=TASK_TEXT, extra={
-                    "corrective": None, "dagger_rollout": result["rollout"], "policy_success": result["policy_success"],
-                    "events": [[name, int(step)] for name, step in result["events"]], "hole_xy": result["hole_xy"],
+                    "corrective": None, "dagger_round": dagger["round"], "dagger_rollout": result["rollout"],
+                    "policy_success": result["policy_success"], "hole_xy": result["hole_xy"],
+                    "events": [[name, int(step)] for name, step in result["events"]],
                 })
                 kept = {k: result[k] for k in ("rollout", "seed", "policy_success", "label_gap_mm_median")}
                 dagger["rollouts"].append({**kept, "episode": episode, "steps": len(result["frames"])})
@@ -180,7 +197,8 @@ def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="filic dagger", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--checkpoint", required=True, help="the policy to roll out (a run or checkpoint folder)")
-    parser.add_argument("--demos", required=True, help="the demonstrations it was trained on (copied to --out)")
+    parser.add_argument("--demos", required=True, help="the data it was trained on: demonstrations, or an earlier "
+                        "round's --out (copied to --out)")
     parser.add_argument("--out", required=True, help="new dataset: the demonstrations plus the relabelled rollouts")
     parser.add_argument("--episodes", type=int, default=50, help="relabelled rollouts to append")
     parser.add_argument("--seed", type=int, default=0)
@@ -197,6 +215,8 @@ def main(argv: list[str]) -> int:
                             args.backend)
     d = record["dagger"]
     rate = d.get("policy_success_rate")
-    summary(f"dagger: {d['episodes']} relabelled rollouts appended to {record['episodes']} demonstrations (policy "
+    earlier = f" and {earlier_rollouts(record)} earlier rollouts" if record.get("dagger_previous") else ""
+    summary(f"dagger round {d['round']}: {d['episodes']} relabelled rollouts appended to {record['episodes']} "
+            f"demonstrations{earlier} (policy "
             f"success in them {'n/a' if rate is None else f'{100 * rate:.0f}%'}, {d.get('seconds', 0):.0f} s) -> {out}")
     return 0

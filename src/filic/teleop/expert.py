@@ -22,10 +22,10 @@ Actions are commanded targets (m, world), never measured poses.
 
 DAgger (``filic dagger``): after ``follow(command)`` the expert labels a state that another controller (a
 policy) reached. It goes on from the command the robot executed instead of its own last target, except in the
-search (see ``follow``), and its phase follows what it sees: a command already below the hover height moves
-sideways (no climb back), the peg resting on the face with the command below it (or a press above 1.5 N) starts
-the search, a peg in the mouth inserts, and a command that leads the peg by more than 4 mm on the face is pulled
-back.
+approach (it leads the peg as its own approach does) and the search (see ``follow``), and its phase follows what
+it sees: a command already below the hover height moves sideways (no climb back), the peg resting on the face
+with the command below it (or a press above 1.5 N) starts the search, a peg in the mouth inserts, and a command
+that leads the peg by more than 4 mm on the face is pulled back.
 """
 
 from __future__ import annotations
@@ -44,6 +44,7 @@ class ExpertConfig:
     """Speeds (m/s), heights (m), forces (N) and aiming errors (m) of the scripted expert."""
 
     approach_speed: float = 0.06
+    approach_lead_m: float = 0.0047  # the command's lead over the peg in the expert's own approach (measured)
     descend_speed: float = 0.02
     search_speed: float = 0.008
     insert_speed: float = 0.015
@@ -80,10 +81,12 @@ class ScriptedExpert:
     def follow(self, command: np.ndarray) -> None:
         """Go on from ``command`` (m, world), the target the robot actually executed, not the expert's own.
 
-        Except in the search: there the expert's progress is its own command's growing lead over a peg that
-        friction holds, which no single observation shows. Relabelled from the policy's command, a stuck peg
-        would get "your command plus 0.3 mm" for ever (measured: such labels teach the policy to stay stuck),
-        so the search goes on from the expert's own last target."""
+        Except in the approach and the search, where a label "the policy's command plus a step" teaches a policy
+        that sees its own command (the joint torque holds the command's lead over the peg) to copy it: measured,
+        such labels left a peg stuck on the face for ever, and a ``pos_jt`` policy at the start. The approach's
+        label is the peg's position plus the lead the expert's own approach keeps (4.7 mm towards the hover
+        point); the search's progress is its own command's growing lead over a peg that friction holds, which no
+        single observation shows, so it goes on from the expert's own last target."""
         self._following = True
         if self.phase != "search":
             self.target = np.array(command, dtype=float)
@@ -140,7 +143,12 @@ class ScriptedExpert:
             low = self._following and self.target[2] < hover[2]
             if low:  # a policy already below the hover height: come over the aim sideways, then descend
                 hover[2] = self.target[2]
-            if self._move_towards(hover, cfg.approach_speed):
+            if self._following:  # lead the peg as the expert's own approach leads it, whatever was commanded
+                self.target = np.array(tip, dtype=float)
+                arrived = self._move_towards(hover, cfg.approach_lead_m / OUTER_DT)
+            else:
+                arrived = self._move_towards(hover, cfg.approach_speed)
+            if arrived:
                 self.phase = "descend" if low else "align"
                 self._align_steps = 0
         elif self.phase == "align":  # sink slowly until the peg is over the aim point (or 0.4 s passed)
