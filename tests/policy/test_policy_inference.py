@@ -105,3 +105,36 @@ def test_pos_variant_graph_has_no_cue_input(tmp_path: Path) -> None:
     path = export_onnx(model, tmp_path / "pos.onnx")
     names = [i.name for i in onnx.load(str(path)).graph.input]
     assert names == ["images", "state"]
+
+
+def test_relative_actions_train_serve_and_export(tiny_dataset: Path, tmp_path: Path) -> None:
+    """``relative_actions``: the network predicts a_t+i - s_t, normalised with that offset's statistics, and
+    serving adds the EE position back (torch and ONNX alike)."""
+    from filic.policy.dataset import ChunkDataset, split_episodes
+
+    run = tmp_path / "rel"
+    args = ["--dataset", str(tiny_dataset), "--out", str(run), "--steps", "3", "--val-every", "0",
+            *tiny_set_args(), "--set", "relative_actions=true"]
+    assert train.main(args) == 0
+    policy = FilicPolicy.load(run, backend="torch", ensemble=False)
+    model = policy.model
+    assert model.config.relative_actions
+    ds = LeRobotDataset.open(tiny_dataset)
+    train_eps, _ = split_episodes(ds.num_episodes, 0.1, 0)
+    stats = ChunkDataset(ds, train_eps, model.config).relative_action_stats()
+    np.testing.assert_allclose(model.action_norm.mean.numpy(), stats["mean"], atol=1e-6)
+    np.testing.assert_allclose(model.action_norm.std.numpy(), np.maximum(stats["std"], 1e-2), atol=1e-6)
+    assert np.all(np.abs(stats["mean"]) < 0.05)  # offsets, not positions (the EE is near x = 0.3 m)
+    # the EE position is added back exactly: with a silent head the chunk is s_t + mean, wherever the EE is
+    with torch.no_grad():
+        model.action_head.weight.zero_()
+        model.action_head.bias.zero_()
+    o = _episode_obs(tiny_dataset)[0]
+    shifted = {**o, "observation.state": o["observation.state"] + np.float32(0.01)}
+    for obs in (o, shifted):
+        np.testing.assert_allclose(policy.predict_chunk(obs)[0], obs["observation.state"] + stats["mean"], atol=1e-6)
+    # the ONNX graph serves the same chunks as torch
+    onnx_policy = FilicPolicy.load(run, backend="onnx", ensemble=False)
+    torch_policy = FilicPolicy.load(run, backend="torch", ensemble=False)
+    for obs in _episode_obs(tiny_dataset, 1)[:3]:
+        np.testing.assert_allclose(onnx_policy.predict_chunk(obs), torch_policy.predict_chunk(obs), atol=1e-5)

@@ -64,6 +64,10 @@ class FilicConfig:
     cue_indices: tuple[int, ...] | None = None
     action_key: str = "action"
     action_dim: int = 3
+    # True: the network predicts the chunk relative to the current EE position (a_t+i - s_t, m, robot base frame;
+    # normalised with the training split's statistics of that offset) and inference adds s_t back; the lead
+    # of a command over the peg is then the output itself, not a small difference of two 0.3 m numbers
+    relative_actions: bool = False
     image_size: tuple[int, int] = (240, 320)
     fps: float = 25.0
     # vision backbone
@@ -132,6 +136,8 @@ class FilicConfig:
             (0.0 <= self.ema_decay < 1.0, "ema_decay"),
             (0 <= self.image_shift_px < min(self.image_size) // 2, "image_shift_px"),
             (0.0 <= self.image_blur_sigma_px <= 3.0, "image_blur_sigma_px"),
+            (not self.relative_actions or self.state_dim == self.action_dim, "relative_actions needs state_dim == "
+             "action_dim (the action and the state both the EE position)"),
         ]
         bad = [name for ok, name in checks if not ok]
         if bad:

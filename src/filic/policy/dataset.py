@@ -157,6 +157,11 @@ class ChunkDataset(Dataset[dict[str, torch.Tensor]]):
     def __len__(self) -> int:
         return len(self.frame_index)
 
+    def relative_action_stats(self) -> dict[str, list[float]]:
+        """Mean and std (m) over every sample and chunk step of a_t+i - s_t, padded steps left out."""
+        offsets = (self.action[self.chunk_index] - self.state[:, None, :]).double()[~self.is_pad]
+        return {"mean": offsets.mean(0).tolist(), "std": offsets.std(0).tolist()}
+
     def frames(self) -> dict[str, np.ndarray]:
         """camera key -> (N, h, w, 3) uint8 frames at the policy's size (opened lazily)."""
         if self._frames is None:  # opened lazily, once per worker process

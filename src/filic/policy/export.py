@@ -37,7 +37,7 @@ class InferenceGraph(nn.Module):
         if cue is not None:
             batch["cue"] = cue
         out = self.model(batch, use_posterior=False).actions
-        return self.model.action_norm.inverse(out)
+        return self.model.denormalize_actions(out, batch)
 
 
 def example_inputs(model: FilicModel, batch: int = 1) -> tuple[torch.Tensor, ...]:

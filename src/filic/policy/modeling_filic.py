@@ -164,6 +164,19 @@ class FilicModel(nn.Module):
         mu, logvar = self.vae_latent(out[:, 0]).chunk(2, dim=-1)
         return mu, logvar
 
+    def action_origin(self, batch: Batch) -> torch.Tensor | float:
+        """What the actions are predicted relative to: the current EE position (B, 1, A) with
+        ``relative_actions``, else 0 (absolute targets, m, robot base frame)."""
+        return batch["state"].float()[:, None, :] if self.config.relative_actions else 0.0
+
+    def normalize_actions(self, actions: torch.Tensor, batch: Batch) -> torch.Tensor:
+        """Action chunk (B, k, A), m -> the network's normalised units."""
+        return self.action_norm(actions.float() - self.action_origin(batch))
+
+    def denormalize_actions(self, out: torch.Tensor, batch: Batch) -> torch.Tensor:
+        """The network's normalised chunk (B, k, A) -> EE targets (m, robot base frame)."""
+        return self.action_norm.inverse(out.float()) + self.action_origin(batch)
+
     # ---- forward -------------------------------------------------------------------------------------------
     def forward(self, batch: Batch, use_posterior: bool | None = None) -> FilicOutput:
         """Normalised action chunk. Posterior latent when actions are given (and by default in training);
@@ -176,7 +189,7 @@ class FilicModel(nn.Module):
             use_posterior = self.training and "action" in batch
         mu = logvar = None
         if use_posterior:
-            actions = self.action_norm(batch["action"].float()).to(dt)
+            actions = self.normalize_actions(batch["action"], batch).to(dt)
             mu, logvar = self.encode_latent(state, actions, batch["action_is_pad"].bool())
             z = mu + (0.5 * logvar).exp() * torch.randn_like(mu) if self.training else mu
         else:
@@ -202,7 +215,7 @@ class FilicModel(nn.Module):
         """The loss of a forward output computed with the posterior (also used through a DDP wrapper)."""
         if out.mu is None or out.logvar is None:
             raise ValueError("the loss needs the posterior latent (forward with use_posterior=True)")
-        target = self.action_norm(batch["action"].float())
+        target = self.normalize_actions(batch["action"], batch)
         l1 = masked_l1(out.actions, target, batch["action_is_pad"].bool())
         kl = kl_to_standard_normal(out.mu, out.logvar)
         return {"loss": l1 + self.config.kl_weight * kl, "l1": l1, "kl": kl}
@@ -210,7 +223,7 @@ class FilicModel(nn.Module):
     @torch.no_grad()
     def predict(self, batch: Batch) -> torch.Tensor:
         """De-normalised action chunk (B, k, A) with z = 0 (the caller sets eval mode)."""
-        return self.action_norm.inverse(self(batch, use_posterior=False).actions)
+        return self.denormalize_actions(self(batch, use_posterior=False).actions, batch)
 
 
 def count_parameters(model: nn.Module) -> int:

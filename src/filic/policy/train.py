@@ -145,7 +145,7 @@ def evaluate(model: FilicModel, loader: Iterator[dict[str, torch.Tensor]], devic
         batch = _to_device(batch, device)
         losses = model.compute_loss(batch)
         pred = model(batch, use_posterior=False).actions
-        l1_z0 = masked_l1(pred, model.action_norm(batch["action"].float()), batch["action_is_pad"])
+        l1_z0 = masked_l1(pred, model.normalize_actions(batch["action"], batch), batch["action_is_pad"])
         b = batch["state"].shape[0]
         for k, v in (("val_loss", losses["loss"]), ("val_l1", losses["l1"]), ("val_kl", losses["kl"])):
             sums[k] += float(v) * b
@@ -268,6 +268,8 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
         raise FilicError("the dataset has fewer episodes than the checkpoint's split; resume on the same dataset")
     cache = run / "cache"
     train_set = ChunkDataset(ds, train_eps, cfg, cache)
+    if cfg.relative_actions and not args.resume:  # statistics of the offset the network predicts
+        model.action_norm.set_stats(train_set.relative_action_stats(), cfg.std_min, None, "relative actions")
     val_set = ChunkDataset(ds, val_eps, cfg, cache) if val_eps else None
 
     if ctx.is_main:
