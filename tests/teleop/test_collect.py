@@ -37,3 +37,23 @@ def test_collect_small_dataset_and_resume(tmp_path, capsys):
     assert main([*args[:2], "4", *args[3:]]) == 2
     assert "camera supersample 1" in capsys.readouterr().err
     assert LeRobotDataset.open(root).num_episodes == 3
+
+
+def test_dart_executes_noisy_commands_and_records_the_experts(tmp_path, capsys):
+    """--command-noise-mm: the robot executes the expert's command plus noise; the action stays the expert's."""
+    clean, noisy = tmp_path / "clean", tmp_path / "noisy"
+    args = ["collect", "--episodes", "1", "--workers", "1", "--image-size", "32x48", "--out"]
+    assert main([*args, str(clean)]) == 0
+    assert main([*args, str(noisy), "--command-noise-mm", "1.5"]) == 0
+    record = json.loads((noisy / "meta" / "filic_collection.json").read_text())
+    assert record["command_noise_m"] == 0.0015 and record["expert_success_rate"] == 1.0
+    a, b = LeRobotDataset.open(clean).episode(0), LeRobotDataset.open(noisy).episode(0)
+    np.testing.assert_array_equal(a["action"][0], b["action"][0])  # same start, same first command
+    assert not np.allclose(a["observation.state"][1:10], b["observation.state"][1:10], atol=2e-4)  # noise executed
+    # ... but not recorded: in the approach the expert's own target advances exactly 2.4 mm a tick
+    steps = np.linalg.norm(np.diff(b["action"][:15], axis=0), axis=1)
+    np.testing.assert_allclose(steps, 0.06 / 25, atol=1e-6)
+    capsys.readouterr()
+    assert main([*args, str(noisy), "--episodes", "2"]) == 2  # resumed without the same noise: refused
+    assert "--command-noise-mm 1.5" in capsys.readouterr().err
+    assert main([*args, str(tmp_path / "x"), "--command-noise-mm", "-1"]) == 2

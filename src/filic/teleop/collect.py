@@ -72,6 +72,7 @@ class CollectJob:
     image_hw: tuple[int, int]
     profile: str
     estimator: str
+    command_noise_m: float = 0.0
 
 
 _ENV: Any = None
@@ -94,12 +95,14 @@ def run_expert_attempt(job: CollectJob) -> dict[str, Any]:
     env = _worker_env(job)
     obs, info = env.reset(seed=job.seed)
     expert = ScriptedExpert(env.task, job.corrective, np.random.default_rng(job.seed + 7_919))
+    noise = np.random.default_rng(job.seed + 104_729)
     frames = []
     success = False
     for _ in range(env.cfg.task.max_steps):
         action = expert.act(obs["observation.state"], obs["observation.wrench"])
         frames.append(recorded_frame(obs, action))
-        obs, _, terminated, truncated, info = env.step(action)
+        executed = action + noise.normal(0.0, job.command_noise_m, 3) if job.command_noise_m > 0 else action
+        obs, _, terminated, truncated, info = env.step(executed)
         if terminated or truncated:
             success = bool(info["success"])
             break
@@ -174,8 +177,12 @@ def open_writer(root: Path, image_hw: tuple[int, int], video: str | None) -> LeR
 
 def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_hw: tuple[int, int],
                      profile: str, estimator: str, max_attempt_factor: float = 1.5,
-                     video: str | None = None) -> dict[str, Any]:
-    """Record ``episodes`` successful expert demonstrations into ``root`` (resuming if it exists)."""
+                     video: str | None = None, command_noise_m: float = 0.0) -> dict[str, Any]:
+    """Record ``episodes`` successful expert demonstrations into ``root`` (resuming if it exists).
+
+    ``command_noise_m`` > 0: DART (Laskey et al. 2017). The robot executes the expert's command plus Gaussian
+    noise of this std (m, per axis, per tick, world frame); the recorded ``action`` stays the expert's command.
+    The joint torque then shows the lead of a command that is not the label, so a policy cannot just copy it."""
     from filic.sim.env import EnvConfig
 
     t0 = time.perf_counter()
@@ -185,15 +192,18 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     _check_camera_model(root, record, supersample)
     record["attempts"] = [a for a in record["attempts"] if a["saved"] is False or a["episode"] < writer.num_episodes]
     previous_seconds = float(record.get("seconds") or 0.0)
+    if record["attempts"] and float(record.get("command_noise_m", 0.0)) != command_noise_m:
+        had = 1000 * float(record.get("command_noise_m", 0.0))
+        raise FilicError(f"{root} was recorded with --command-noise-mm {had:g}: pass the same to resume it")
     record.update(task="peg_in_hole", seed=seed, profile=profile, estimator=estimator, image_hw=list(image_hw),
-                  camera_supersample=supersample, video=writer.video_quality)
+                  camera_supersample=supersample, video=writer.video_quality, command_noise_m=command_noise_m)
     next_attempt = 1 + max((a["attempt"] for a in record["attempts"]), default=-1)
     max_attempts = int(np.ceil(episodes * max_attempt_factor)) + 3
     remaining = episodes - writer.num_episodes
     if remaining <= 0:
         writer.finalize()
         return record
-    jobs = [CollectJob(a, seed + a, a % 3 != 0, image_hw, profile, estimator)
+    jobs = [CollectJob(a, seed + a, a % 3 != 0, image_hw, profile, estimator, command_noise_m)
             for a in range(next_attempt, max_attempts)]
     bar = progress(range(remaining), desc="collect", total=remaining)
     bar_iter = iter(bar)
@@ -329,9 +339,14 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--video", choices=list(VIDEO_QUALITIES), default=None,
                         help="camera streams: compact (default for a new dataset; H.264 crf 20, 4:2:0) or lossless "
                         "(crf 0, 4:4:4, about 4x larger); a resumed dataset keeps its own")
+    parser.add_argument("--command-noise-mm", type=float, default=0.0,
+                        help="DART: execute the expert's command plus Gaussian noise of this std (mm, per axis and "
+                        "tick); the recorded action stays the expert's command (scripted expert only)")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         raise FilicError("--episodes must be at least 1")
+    if not 0.0 <= args.command_noise_mm <= 10.0 or (args.command_noise_mm and args.teleop):
+        raise FilicError("--command-noise-mm must be between 0 and 10 mm, and is for the scripted expert only")
     if args.workers < 1:
         raise FilicError("--workers must be at least 1")
     from filic.estimation.estimators import METHODS
@@ -348,7 +363,7 @@ def main(argv: list[str]) -> int:
                                 args.video)
     else:
         record = collect_scripted(root, args.episodes, args.seed, args.workers, image_hw, args.profile,
-                                  args.estimator, video=args.video)
+                                  args.estimator, video=args.video, command_noise_m=args.command_noise_mm / 1000)
     size_mb = sum(p.stat().st_size for p in root.rglob("*") if p.is_file() and ".cache" not in p.parts) / 1e6
     record["dataset_size_mb"] = size_mb
     write_json(collection_path(root), record)
