@@ -64,3 +64,10 @@ def test_bar_chart_takes_no_successes(tmp_path: Path) -> None:
     results = {"pos": rate(4), "pos_jt": rate(0), "pos_ef": rate(50)}
     _bar_chart(tmp_path / "t.png", results, "t", dagger={"pos": rate(0), "pos_jt": rate(50), "pos_ef": rate(45)})
     assert (tmp_path / "t.png").stat().st_size > 0
+
+
+def test_report_header_says_when_the_demonstrations_were_recorded_with_dart():
+    from filic.eval.table2 import _dart_note
+
+    assert _dart_note({"command_noise_m": 0.0015}) == "; DART: executed with 1.5 mm command noise"
+    assert _dart_note({"episodes": 150}) == "" and _dart_note({"command_noise_m": 0.0}) == ""

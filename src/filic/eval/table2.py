@@ -363,7 +363,8 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
             f"{inv['seconds'] / 60:.1f} min" for inv in previous) + "."
     header = (f"{collection.get('episodes')} demonstrations ({collection.get('corrective_episodes')} with "
               f"force-guided corrections, {collection.get('single_shot_episodes')} single-shot; expert success "
-              f"{100 * (collection.get('expert_success_rate') or 0):.1f}%), preset `{preset}`, {trials} seeded trials "
+              f"{100 * (collection.get('expert_success_rate') or 0):.1f}%{_dart_note(collection)}), preset "
+              f"`{preset}`, {trials} seeded trials "
               f"per training (the same trial seeds for every variant), identical seeds and hyperparameters, "
               f"{seeds} training seed(s) per variant{' (trials pooled over the seeds)' if seeds > 1 else ''}"
               f"{f', plus one DAgger round of {dagger_episodes} relabelled rollouts per training' if dagger else ''}. "
@@ -380,6 +381,12 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
     write_metrics(out, metrics)
     write_json(out / "runs.json", runs)
     return metrics
+
+
+def _dart_note(collection: dict[str, Any]) -> str:
+    """How the demonstrations' commands were perturbed (``filic collect --command-noise-mm``), if they were."""
+    noise = float(collection.get("command_noise_m") or 0.0)
+    return f"; DART: executed with {1000 * noise:g} mm command noise" if noise else ""
 
 
 def _previous_invocations(path: Path) -> list[dict[str, Any]]:
