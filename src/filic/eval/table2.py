@@ -201,9 +201,9 @@ def _dagger_lines(results: dict[str, dict[str, Any]], dagger: dict[str, Any]) ->
     """The report's section on the DAgger round: the second table, its gains, and the rollouts' own success."""
     lines = ["", "## After one DAgger round (beyond the paper)", "",
              f"The expert relabelled {dagger['episodes']} rollouts of each trained policy (`filic dagger`: the policy "
-             "drives, the expert labels every tick, going on from the policy's command, in the search from its own); "
-             "each variant was "
-             "trained again on the demonstrations plus its own relabelled rollouts, with the same seed and "
+             "drives, the expert labels every tick, going on from the policy's command, in the approach from the "
+             "peg's position and in the search from its own command); each variant was trained again on the "
+             "demonstrations plus its own relabelled rollouts, with the same seed and "
              "hyperparameters, and evaluated on the same trials.", "",
              "| proprioceptive input | after DAgger (95% CI) | successes | policy success in its rollouts | "
              "gain over demonstrations only (pp, Newcombe 95% CI, Fisher p) |", "|---|---|---|---|---|"]

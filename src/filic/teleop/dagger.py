@@ -1,11 +1,12 @@
-"""``filic dagger``: the expert relabels a policy's own rollouts (DAgger, Ross et al. 2011), one round.
+"""``filic dagger``: the expert relabels a policy's own rollouts (DAgger, Ross et al. 2011), one round per call.
 
 A policy trained on demonstrations drifts off them in closed loop (compounding error): it reaches states no
 demonstration showed. Here the checkpoint's policy drives the simulated arm through the full dual loop, and at
 every tick the scripted expert (``filic.teleop.expert``, in ``follow`` mode: it goes on from the command the
-policy actually executed) says what it would command instead. Each rollout becomes an episode whose
-observations are the policy's and whose ``action`` is the expert's label, successful or not, appended to a copy
-of the demonstrations: train a new policy on the result with ``filic train --dataset OUT``.
+policy actually executed, except in the approach and the search, see ``ScriptedExpert.follow``) says what it
+would command instead. Each rollout becomes an episode whose observations are the policy's and whose ``action``
+is the expert's label, successful or not, appended to a copy of the demonstrations: train a new policy on the
+result with ``filic train --dataset OUT``.
 
 Rounds: ``--demos`` may itself be the result of a round (DAgger aggregates every round's data): the next
 policy's rollouts are appended to all of it, and the earlier rounds' records are kept under ``dagger_previous``.
