@@ -11,7 +11,11 @@ HOLE = (0.36, 0.0)
     [
         ((0.301, 0.0, 0.10), "never left the start"),
         ((0.3602, 0.0001, BLOCK_TOP_M - 0.010), "in the hole, short of the bottom"),
-        ((0.362, 0.0, BLOCK_TOP_M + 0.012), "stopped above the block"),
+        ((0.362, 0.0, BLOCK_TOP_M + 0.012), "hovering over the hole"),
+        ((0.362, 0.0095, BLOCK_TOP_M + 0.012), "hovering over the hole"),  # the tip still over the opening
+        ((0.345, 0.0, BLOCK_TOP_M + 0.012), "stopped above, short of the hole"),  # the start is at x = 0.30
+        ((0.38, 0.0, BLOCK_TOP_M + 0.012), "stopped above, past the hole"),
+        ((0.36, 0.02, BLOCK_TOP_M + 0.012), "stopped above, short of the hole"),  # beside it, no further along
         ((0.3614, 0.0005, BLOCK_TOP_M - 0.00005), "on the block face"),
         ((0.3614, 0.0005, BLOCK_TOP_M - 0.005), "elsewhere"),  # below the face yet outside the hole: not possible
         ((0.45, 0.0, 0.001), "elsewhere"),  # on the table beside the block
@@ -30,7 +34,7 @@ def test_summary_counts_failures_only_and_measures_the_miss_on_the_face():
         {"success": False},  # a trial that did not record its pose is not guessed at
     ]
     s = failure_summary(trials)
-    assert s["counts"] == {**dict.fromkeys(OUTCOMES, 0), "on the block face": 2, "stopped above the block": 1}
+    assert s["counts"] == {**dict.fromkeys(OUTCOMES, 0), "on the block face": 2, "hovering over the hole": 1}
     assert s["face_miss_median_mm"] == pytest.approx(1.5)
     assert s["face_miss_mean_xy_mm"] == pytest.approx([0.5, 1.0])
     assert failure_summary(trials[:1]) == {"counts": dict.fromkeys(OUTCOMES, 0), "face_miss_median_mm": None,
@@ -38,9 +42,17 @@ def test_summary_counts_failures_only_and_measures_the_miss_on_the_face():
 
 
 def test_summary_uses_the_start_pose_each_trial_recorded():
-    # a trial that began 12 mm above the block and never moved: with the default start it would read "stopped above"
+    # a trial that began 12 mm above the block and never moved: with the default start it would read "hovering"
     start = [0.36, 0.0, BLOCK_TOP_M + 0.012]
     stuck = {"success": False, "final_tcp_m": start, "hole_xy_m": list(HOLE), "start_tcp_m": start}
     assert failure_summary([stuck])["counts"]["never left the start"] == 1
     unrecorded = {k: v for k, v in stuck.items() if k != "start_tcp_m"}  # older metrics: the task's default start
-    assert failure_summary([unrecorded])["counts"]["stopped above the block"] == 1
+    assert failure_summary([unrecorded])["counts"]["hovering over the hole"] == 1
+
+
+def test_past_and_short_follow_the_trials_own_approach_direction():
+    # approaching from +x (start beyond the hole): a tip at smaller x has gone past the hole
+    start = (0.42, 0.0, 0.10)
+    tip = (0.34, 0.0, BLOCK_TOP_M + 0.012)
+    assert failure_outcome(tip, HOLE, start) == "stopped above, past the hole"
+    assert failure_outcome(tip, HOLE) == "stopped above, short of the hole"
