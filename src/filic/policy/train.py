@@ -101,12 +101,16 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
-def _set_stats(model: FilicModel, ds: LeRobotDataset) -> None:
+def _set_stats(model: FilicModel, ds: LeRobotDataset, train_set: ChunkDataset) -> None:
+    """Normalisation statistics of a new model: the dataset's (meta/stats.json) for state and cue; for the
+    actions the dataset's, or with ``relative_actions`` those of the offsets a_t+i - s_t over the training split."""
     cfg = model.config
     stats = ds.stats
+    if cfg.relative_actions:
+        model.action_norm.set_stats(train_set.relative_action_stats(), cfg.std_min, None, "relative actions")
     for key, norm, idx in (
         (cfg.state_key, model.state_norm, None),
-        (cfg.action_key, model.action_norm, None),
+        (None if cfg.relative_actions else cfg.action_key, model.action_norm, None),
         (cfg.cue_key, model.cue_norm, cfg.cue_indices),
     ):
         if key is None or norm is None:
@@ -254,7 +258,6 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
         torch.manual_seed(seed)
         model = FilicModel(cfg)
         cfg = model.config
-        _set_stats(model, ds)
         served = None
     steps = args.steps if args.steps is not None else cfg.steps
     if steps < 1 or args.log_every < 1:
@@ -268,8 +271,8 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
         raise FilicError("the dataset has fewer episodes than the checkpoint's split; resume on the same dataset")
     cache = run / "cache"
     train_set = ChunkDataset(ds, train_eps, cfg, cache)
-    if cfg.relative_actions and not args.resume:  # statistics of the offset the network predicts
-        model.action_norm.set_stats(train_set.relative_action_stats(), cfg.std_min, None, "relative actions")
+    if not args.resume:
+        _set_stats(model, ds, train_set)
     val_set = ChunkDataset(ds, val_eps, cfg, cache) if val_eps else None
 
     if ctx.is_main:
