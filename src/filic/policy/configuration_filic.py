@@ -92,6 +92,11 @@ class FilicConfig:
     fusion_residual: bool = True
     # loss and optimisation
     kl_weight: float = 10.0
+    # > 0: keyframe-focused loss (Wen et al. 2021): sample t weighs 1 + keyframe_weight * e_t / mean(e), e_t the
+    # change of the expert's commanded step at t (m per tick; |(a_t - a_t-1) - (a_t-1 - a_t-2)|, the arm at rest
+    # at s_0 before the episode), the mean over the split. The moments where the last command does not predict
+    # the next (the start, the corrections) count more than the frames a copycat policy gets right. 0: off
+    keyframe_weight: float = 0.0
     lr: float = 2e-5
     weight_decay: float = 1e-4
     batch_size: int = 16
@@ -138,6 +143,9 @@ class FilicConfig:
             (0.0 <= self.image_blur_sigma_px <= 3.0, "image_blur_sigma_px"),
             (not self.relative_actions or self.state_dim == self.action_dim, "relative_actions needs state_dim == "
              "action_dim (the action and the state both the EE position)"),
+            (self.keyframe_weight >= 0.0, "keyframe_weight (>= 0)"),
+            (self.keyframe_weight == 0.0 or self.state_dim == self.action_dim, "keyframe_weight needs state_dim == "
+             "action_dim (the arm's start pose is the command before the first)"),
         ]
         bad = [name for ok, name in checks if not ok]
         if bad:

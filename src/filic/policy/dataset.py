@@ -2,7 +2,8 @@
 
 Past the end of an episode the chunk repeats the last action and ``action_is_pad`` is True there (the loss
 and the CVAE encoder ignore padded entries). Camera frames come from the dataset's decoded memmap cache and
-are resized to the preset's size when they differ. The validation split is by episode and seeded.
+are resized to the preset's size when they differ. The validation split is by episode and seeded. With
+``keyframe_weight`` > 0 each sample also carries its loss ``weight`` (``keyframe_weights``).
 """
 
 from __future__ import annotations
@@ -152,6 +153,7 @@ class ChunkDataset(Dataset[dict[str, torch.Tensor]]):
         self.frame_index = np.concatenate(frames)
         self.chunk_index = torch.from_numpy(np.concatenate(chunk_idx))
         self.is_pad = torch.from_numpy(np.concatenate(pad))
+        self.weight = keyframe_weights(actions, states, config.keyframe_weight) if config.keyframe_weight else None
         self._frames: dict[str, np.ndarray] | None = None
 
     def __len__(self) -> int:
@@ -183,7 +185,27 @@ class ChunkDataset(Dataset[dict[str, torch.Tensor]]):
         }
         if self.cue is not None:
             sample["cue"] = self.cue[i]
+        if self.weight is not None:
+            sample["weight"] = self.weight[i]
         return sample
+
+
+def command_changes(action: np.ndarray, start: np.ndarray) -> np.ndarray:
+    """Per frame t of one episode, |(a_t - a_t-1) - (a_t-1 - a_t-2)| (the action's units per tick): how much the
+    commanded step changes, i.e. how wrong "repeat the last command's step" is. Before the episode the arm rests
+    at ``start`` (s_0): a_-1 = a_-2 = s_0, so the first command counts as a change from rest."""
+    padded = np.concatenate([start[None], start[None], action])
+    steps = np.diff(padded, axis=0)
+    return np.linalg.norm(steps[1:] - steps[:-1], axis=1)
+
+
+def keyframe_weights(actions: list[np.ndarray], states: list[np.ndarray], weight: float) -> torch.Tensor:
+    """Loss weight per sample (episode by episode, concatenated): 1 + weight * e_t / mean(e) (``command_changes``,
+    the mean over all the given frames), so the weights average 1 + weight."""
+    changes = np.concatenate([command_changes(a, s[0]) for a, s in zip(actions, states, strict=True)])
+    scale = float(changes.mean())
+    rel = changes / scale if scale > 0.0 else np.zeros_like(changes)
+    return torch.from_numpy((1.0 + weight * rel).astype(np.float32))
 
 
 class StepBatchSampler(Sampler[list[int]]):

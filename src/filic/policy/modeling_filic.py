@@ -38,9 +38,13 @@ class FilicOutput(NamedTuple):
     logvar: torch.Tensor | None
 
 
-def masked_l1(pred: torch.Tensor, target: torch.Tensor, is_pad: torch.Tensor) -> torch.Tensor:
-    """Mean absolute error over the non-padded chunk entries; pred/target (B, k, A), is_pad (B, k) bool."""
+def masked_l1(pred: torch.Tensor, target: torch.Tensor, is_pad: torch.Tensor,
+              weight: torch.Tensor | None = None) -> torch.Tensor:
+    """Mean absolute error over the non-padded chunk entries; pred/target (B, k, A), is_pad (B, k) bool.
+    ``weight`` (B,): every entry of sample b counts weight[b] times (None: all once)."""
     valid = (~is_pad).unsqueeze(-1).to(pred.dtype)
+    if weight is not None:
+        valid = valid * weight.to(pred.dtype)[:, None, None]
     count = valid.sum() * pred.shape[-1]
     return ((pred - target).abs() * valid).sum() / count.clamp(min=1.0)
 
@@ -216,7 +220,7 @@ class FilicModel(nn.Module):
         if out.mu is None or out.logvar is None:
             raise ValueError("the loss needs the posterior latent (forward with use_posterior=True)")
         target = self.normalize_actions(batch["action"], batch)
-        l1 = masked_l1(out.actions, target, batch["action_is_pad"].bool())
+        l1 = masked_l1(out.actions, target, batch["action_is_pad"].bool(), batch.get("weight"))
         kl = kl_to_standard_normal(out.mu, out.logvar)
         return {"loss": l1 + self.config.kl_weight * kl, "l1": l1, "kl": kl}
 
