@@ -5,6 +5,7 @@ import json
 import pytest
 
 from filic.cli import main
+from filic.eval.rollout import TRACE_COLUMNS
 
 TINY = ["--set", "image_size=[32,48]", "--set", "backbone_width=16", "--set", "backbone_last_stage=3",
         "--set", "hidden_dim=32", "--set", "n_heads=2", "--set", "fusion_heads=2", "--set", "dim_feedforward=64",
@@ -26,8 +27,9 @@ def test_eval_metrics_and_determinism_across_workers(tiny_run, tmp_path):
     runs = {}
     for workers in (1, 2):
         out = tmp_path / f"w{workers}"
+        trace = ["--trace", "1"] if workers == 2 else []  # tracing a trial does not change it
         assert main(["eval", "--checkpoint", str(tiny_run), "--trials", "2", "--out", str(out), "--workers",
-                     str(workers), "--backend", "torch"]) == 0
+                     str(workers), "--backend", "torch", *trace]) == 0
         runs[workers] = json.loads((out / "metrics.json").read_text())
     m = runs[1]
     for key in ("success_rate", "ci95", "trials", "successes", "mean_time_s", "peak_force_n_median", "failures"):
@@ -38,6 +40,17 @@ def test_eval_metrics_and_determinism_across_workers(tiny_run, tmp_path):
     failures = m["trials"] - m["successes"]
     assert sum(m["failures"]["counts"].values()) == failures and runs[2]["failures"] == m["failures"]
     assert len(list((tmp_path / "w1" / "failures").glob("*.png")) if failures else []) == failures
+    # the traced trial: one row per tick, the columns named, the plot beside it; no other trial traced
+    traces = tmp_path / "w2" / "traces"
+    assert sorted(p.name for p in traces.iterdir()) == ["trace_001.csv", "trace_001.png"]
+    lines = (traces / "trace_001.csv").read_text().splitlines()
+    assert lines[0].split(",") == list(TRACE_COLUMNS) and len(lines) - 1 == runs[2]["per_trial"][1]["steps"]
+    first = [float(v) for v in lines[1].split(",")]
+    assert first[0] == 0.0 and abs(first[3] - runs[2]["per_trial"][1]["start_tcp_m"][2]) < 0.01
+    assert main(["eval", "--checkpoint", str(tiny_run), "--trials", "2", "--out", str(tmp_path / "t"),
+                 "--trace", "2"]) == 2  # no trial 2
+    assert main(["eval", "--checkpoint", str(tiny_run), "--trials", "2", "--out", str(tmp_path / "t"),
+                 "--trace", "one"]) == 2
 
 
 def test_eval_wrong_variant_inputs_and_missing_checkpoint(tiny_run, tmp_path):

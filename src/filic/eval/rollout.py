@@ -5,6 +5,8 @@ environment seed ``seed + i`` (hole perturbation), the same for every checkpoint
 worker processes; the policy is deterministic (z = 0, eval mode, one torch thread per worker).
 Per trial: success, time to insert (s), peak true contact force (N, plant truth). Failed trials are kept as
 frame strips (``OUT/failures/trial_XXX.png``) so a person can see how they failed.
+``--trace 0,3`` also keeps those trials' per-tick state, command and wrench (``OUT/traces/trace_XXX.csv`` and a
+plot of the tip's height, the commanded lead and the estimated vs true force), to see why a policy stalls.
 
 Execution (``--execution``): ``chunk`` (default) runs the policy every tick and executes the first action of its
 newest chunk; ``ensemble`` is ACT's temporal ensembling (weights exp(-0.01 i), i = 0 the oldest of the up to 25
@@ -32,6 +34,9 @@ from filic.outputs import prepare_out, progress, summary, write_metrics
 EVAL_SEED = 100_000
 EXECUTION_MODES = ("chunk", "ensemble")
 STRIP_EVERY = 15
+TRACE_COLUMNS = ("t_s", "state_x_m", "state_y_m", "state_z_m", "action_x_m", "action_y_m", "action_z_m",
+                 "wrench_est_fx_n", "wrench_est_fy_n", "wrench_est_fz_n", "wrench_true_fx_n", "wrench_true_fy_n",
+                 "wrench_true_fz_n")
 
 
 @dataclass(frozen=True)
@@ -43,6 +48,7 @@ class TrialJob:
     backend: str
     ensemble: bool = False
     keep_frames: bool = True
+    trace: bool = False  # keep the per-tick trace (``TRACE_COLUMNS``)
 
 
 _CACHE: dict[str, Any] = {}
@@ -83,8 +89,12 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     strip: list[np.ndarray] = []
     info: dict[str, Any] = {"success": False}
     steps = 0
+    trace: list[list[float]] = []
     for steps in range(1, env.cfg.task.max_steps + 1):
         action = policy.act(obs)
+        if job.trace:
+            trace.append([(steps - 1) / 25.0, *obs["observation.state"][:3], *np.asarray(action)[:3],
+                          *obs["observation.wrench"][:3], *obs["observation.wrench_true"][:3]])
         if job.keep_frames and (steps - 1) % STRIP_EVERY == 0:
             strip.append(np.concatenate([obs["observation.images.eye_side"], obs["observation.images.eye_arm"]], 0))
         obs, _, terminated, truncated, info = env.step(action)
@@ -104,6 +114,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         "hole_xy_m": [float(x) for x in info.get("hole_xy", np.zeros(2))],
         "start_tcp_m": [float(x) for x in env.cfg.task.start_tcp_m],
         "strip": None if success else strip,
+        "trace": trace if job.trace else None,
     }
 
 
@@ -122,6 +133,39 @@ def _save_strip(path: Path, frames: list[np.ndarray], title: str) -> None:
     fig.suptitle(title, fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _save_trace(out: Path, trial: dict[str, Any], rows: list[list[float]]) -> None:
+    """``trace_XXX.csv`` (``TRACE_COLUMNS``; m, N, world frame, estimated and true wrench at the TCP) and a plot:
+    the peg tip's height, the commanded lead (action - state, mm) and the estimated vs true force."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = np.asarray(rows, dtype=float)
+    name = f"trace_{trial['trial']:03d}"
+    np.savetxt(out / f"{name}.csv", data, delimiter=",", header=",".join(TRACE_COLUMNS), comments="", fmt="%.6g")
+    t, state, action = data[:, 0], data[:, 1:4], data[:, 4:7]
+    fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), sharex=True)
+    axes[0].plot(t, state[:, 2] * 1000.0, label="tip z")
+    axes[0].set_ylabel("tip z (mm, world)")
+    for i, axis in enumerate("xyz"):
+        color = f"C{i}"
+        axes[1].plot(t, (action[:, i] - state[:, i]) * 1000.0, color=color, label=f"lead {axis}")
+        axes[2].plot(t, data[:, 7 + i], color=color, label=f"estimated f{axis}")
+        axes[2].plot(t, data[:, 10 + i], "--", color=color, lw=0.8, label=f"true f{axis}")
+    axes[1].axhline(0.0, color="k", lw=0.5)
+    axes[1].set_ylabel("command - tip (mm)")
+    axes[2].set_ylabel("force at the TCP (N)")
+    axes[2].set_xlabel("time (s)")
+    for ax in axes:
+        ax.legend(fontsize=7, ncol=3)
+    fig.suptitle(f"trial {trial['trial']} (seed {trial['seed']}): {'inserted' if trial['success'] else 'failed'}",
+                 fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out / f"{name}.png", dpi=100)
     plt.close(fig)
 
 
@@ -145,8 +189,9 @@ def summarize_trials(per_trial: list[dict[str, Any]]) -> dict[str, Any]:
 
 def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, seed: int = EVAL_SEED,
              profile: str = "default", backend: str = "auto", max_strips: int = 10,
-             execution: str = "chunk") -> dict[str, Any]:
-    """Run ``trials`` seeded trials (in ``workers`` processes); writes failures and returns the metrics."""
+             execution: str = "chunk", trace_trials: tuple[int, ...] = ()) -> dict[str, Any]:
+    """Run ``trials`` seeded trials (in ``workers`` processes); writes failures (and ``OUT/traces/`` of the
+    trials in ``trace_trials``) and returns the metrics."""
     checkpoint = str(checkpoint)
     from filic.policy.inference import FilicPolicy
 
@@ -154,7 +199,11 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
     if execution not in EXECUTION_MODES:
         raise FilicError(f"unknown execution mode {execution!r} (known: {', '.join(EXECUTION_MODES)})")
     ensemble = execution == "ensemble"
-    jobs = [TrialJob(checkpoint, i, seed + i, profile, backend, ensemble) for i in range(trials)]
+    bad = sorted(i for i in trace_trials if not 0 <= i < trials)
+    if bad:
+        raise FilicError(f"trial {bad[0]} cannot be traced: the trials are 0..{trials - 1}")
+    jobs = [TrialJob(checkpoint, i, seed + i, profile, backend, ensemble, trace=i in trace_trials)
+            for i in range(trials)]
     t0 = time.perf_counter()
     results: list[dict[str, Any]] = []
     if workers <= 1:
@@ -169,6 +218,10 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
     fail_dir = out / "failures"
     kept = 0
     for r in results:
+        rows = r.pop("trace")
+        if rows:
+            (out / "traces").mkdir(exist_ok=True)
+            _save_trace(out / "traces", r, rows)
         strip = r.pop("strip")
         if strip and kept < max_strips:
             fail_dir.mkdir(exist_ok=True)
@@ -200,14 +253,21 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--execution", default="chunk", choices=EXECUTION_MODES,
                         help="chunk: each tick executes the first action of the newest chunk (receding horizon); "
                              "ensemble: ACT's temporal ensembling over all chunks that cover the tick")
+    parser.add_argument("--trace", default="", metavar="TRIALS",
+                        help="comma-separated trial numbers (e.g. 0,3) whose per-tick state, command and wrench "
+                             "go to OUT/traces/trace_XXX.csv and .png")
     args = parser.parse_args(argv)
+    try:
+        trace_trials = tuple(int(v) for v in args.trace.split(",") if v.strip())
+    except ValueError as exc:
+        raise FilicError(f"--trace expects comma-separated trial numbers, got {args.trace!r}") from exc
     if args.trials < 1 or args.workers < 1:
         raise FilicError("--trials and --workers must be at least 1")
     if not Path(args.checkpoint).exists():
         raise FilicError(f"checkpoint not found: {args.checkpoint}")
     out = prepare_out(args.out)
     metrics = evaluate(args.checkpoint, args.trials, out, args.workers, args.seed, args.profile, args.backend,
-                       execution=args.execution)
+                       execution=args.execution, trace_trials=trace_trials)
     write_metrics(out, metrics)
     lo, hi = metrics["ci95"]
     ended = ", ".join(f"{n} {o}" for o, n in metrics["failures"]["counts"].items() if n)
