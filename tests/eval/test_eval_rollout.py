@@ -85,6 +85,36 @@ def test_eval_renders_the_cameras_as_the_training_data_was_rendered(tiny_run, tm
     rollout._CACHE.clear()
 
 
+def test_eval_runs_the_inner_loop_as_the_demonstrations_were_recorded(tiny_run, tmp_path):
+    """A checkpoint trained on a recording made with the friction feed-forward is evaluated with it, unless
+    --friction-compensation says otherwise; one without the setting runs the paper's loop."""
+    import shutil
+
+    from filic.eval import rollout
+    from filic.policy import checkpoint as ckpt
+
+    _, env = rollout.worker_setup(str(tiny_run), "default", "torch", False)
+    assert env.cfg.friction_compensation == 0.0
+    step = tmp_path / "fc"
+    shutil.copytree(ckpt.resolve(tiny_run), step)
+    config = json.loads((step / ckpt.CONFIG_FILE).read_text())
+    config["extra"]["friction_compensation"] = 0.8
+    (step / ckpt.CONFIG_FILE).write_text(json.dumps(config))
+    _, env = rollout.worker_setup(str(step), "default", "torch", False)
+    env.reset(seed=0)
+    assert env.cfg.friction_compensation == 0.8 and env.loop.friction_ff is not None
+    _, env = rollout.worker_setup(str(step), "default", "torch", False, friction_compensation=0.0)
+    env.reset(seed=0)
+    assert env.loop.friction_ff is None
+    rollout._CACHE.clear()
+    out = tmp_path / "e"
+    assert main(["eval", "--checkpoint", str(step), "--trials", "1", "--out", str(out), "--workers", "1",
+                 "--backend", "torch"]) == 0
+    assert json.loads((out / "metrics.json").read_text())["friction_compensation"] == 0.8
+    assert main(["eval", "--checkpoint", str(step), "--trials", "1", "--out", str(tmp_path / "bad"),
+                 "--friction-compensation", "1.5"]) == 2
+
+
 def test_dagger_appends_relabelled_policy_rollouts_and_resumes(tiny_run, tmp_path, capsys):
     """`filic dagger`: the policy drives, the expert labels; the demonstrations stay as they were."""
     import numpy as np

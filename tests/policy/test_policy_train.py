@@ -208,3 +208,24 @@ def test_torchrun_two_processes_gloo(tiny_dataset: Path, tmp_path: Path) -> None
     assert [r["step"] for r in _log(run) if "loss" in r] == [2, 4]  # one writer only
     assert (run / "checkpoints/step_000004/model.safetensors").is_file()
     assert proc.stdout.count("filic train:") == 1
+
+
+def test_training_keeps_the_recordings_simulation_settings(tmp_path: Path) -> None:
+    """A FILIC recording's camera model and inner-loop friction feed-forward go into the checkpoint's config, so
+    that `filic eval` renders and runs the loop as the demonstrations were made; other datasets add nothing."""
+    import shutil
+
+    from filic.data.collection import collection_path
+    from filic.policy import checkpoint as ckpt
+
+    root = write_dataset(tmp_path / "ds", episodes=3, length=12)
+    plain = tmp_path / "plain"
+    shutil.copytree(root, plain)
+    collection_path(root).write_text(json.dumps({"attempts": [{"attempt": 0}], "camera_supersample": 2,
+                                                 "friction_compensation": 0.8}))
+    for ds, run in ((root, tmp_path / "run"), (plain, tmp_path / "run_plain")):
+        assert _train(ds, run, "--steps", "2", "--val-every", "2", "--log-every", "1") == 0
+    extra = ckpt.load_config(ckpt.resolve(tmp_path / "run")).extra
+    assert extra["camera_supersample"] == 2 and extra["friction_compensation"] == 0.8
+    extra = ckpt.load_config(ckpt.resolve(tmp_path / "run_plain")).extra
+    assert "camera_supersample" not in extra and "friction_compensation" not in extra

@@ -57,3 +57,21 @@ def test_dart_executes_noisy_commands_and_records_the_experts(tmp_path, capsys):
     assert main([*args, str(noisy), "--episodes", "2"]) == 2  # resumed without the same noise: refused
     assert "--command-noise-mm 1.5" in capsys.readouterr().err
     assert main([*args, str(tmp_path / "x"), "--command-noise-mm", "-1"]) == 2
+
+
+def test_friction_compensation_is_recorded_and_kept_on_resume(tmp_path, capsys):
+    """--friction-compensation runs the inner loop with the Coulomb feed-forward; the record keeps it for training
+    and evaluation, and a resume must pass the same."""
+    from filic.data.collection import recorded_loop_friction_compensation
+
+    root = tmp_path / "fc"
+    args = ["collect", "--episodes", "1", "--workers", "1", "--image-size", "32x48", "--out", str(root)]
+    assert main([*args, "--friction-compensation", "0.8"]) == 0
+    assert recorded_loop_friction_compensation(root) == 0.8
+    assert recorded_loop_friction_compensation(tmp_path) == 0.0  # not a FILIC recording: the paper's loop
+    assert LeRobotDataset.open(root).episode(0)["observation.state"].shape[1] == 3
+    capsys.readouterr()
+    assert main([*args[:2], "2", *args[3:]]) == 2
+    assert "--friction-compensation 0.8" in capsys.readouterr().err
+    assert main([*args[:-1], str(tmp_path / "x"), "--friction-compensation", "1.5"]) == 2
+    assert main([*args[:-1], str(tmp_path / "y"), "--friction-compensation", "0.5", "--teleop", "keyboard"]) == 2

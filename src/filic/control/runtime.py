@@ -32,6 +32,7 @@ from typing import Any, Literal, Protocol, runtime_checkable
 import numpy as np
 
 from filic.control.feedforward import FeedForward
+from filic.control.friction_compensation import FrictionCompensation
 from filic.control.ik import IKConfig, IKResult, IKSolver, JointInterpolator, mat_to_quat
 from filic.control.impedance import ImpedanceLaw
 from filic.control.safety import SafetyConfig, SafetyMonitor, StaleReading
@@ -81,6 +82,10 @@ class LoopConfig:
     ik: IKConfig = field(default_factory=IKConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     calibration: EstimatorCalibration | None = None  # torque scale + friction model for the estimator
+    # Coulomb-friction feed-forward (filic.control.friction_compensation): fraction 0..1 of the calibration's
+    # identified level (0 = off, the paper's law; needs ``calibration``), tanh width as a fraction of F_c / K
+    friction_compensation: float = 0.0
+    friction_band: float = 0.5
 
     def validate(self) -> LoopConfig:
         for name in ("outer_hz", "host_hz", "motor_hz"):
@@ -96,6 +101,10 @@ class LoopConfig:
         if self.tare_ticks < 0 or self.settle_ticks < 1:
             raise FilicError(f"tare_ticks must be >= 0 and settle_ticks >= 1, got {self.tare_ticks}, "
                              f"{self.settle_ticks}")
+        if not (math.isfinite(self.friction_compensation) and 0.0 <= self.friction_compensation <= 1.0):
+            raise FilicError(f"friction_compensation must be in 0..1, got {self.friction_compensation}")
+        if self.friction_compensation > 0 and self.calibration is None:
+            raise FilicError("friction compensation needs an estimator calibration (its identified friction model)")
         self.ik.validate()
         self.safety.validate()
         return self
@@ -169,6 +178,10 @@ class ControlLoop:
                                  f"the robot has {n}")
             cfg.calibration.apply(self.estimator)
         self.feedforward = FeedForward(self.twin, coriolis=cfg.coriolis)
+        self.friction_ff: FrictionCompensation | None = None
+        if cfg.friction_compensation > 0 and cfg.calibration is not None:
+            self.friction_ff = FrictionCompensation.from_friction(
+                cfg.calibration.friction, self.gains.kp, cfg.friction_compensation, cfg.friction_band)
         margin = cfg.safety.joint_limit_margin_rad
         self.ik = IKSolver(robot_config, cfg.ik, mjcf, joint_limit_margin_rad=margin)
         self.safety = SafetyMonitor(robot_config, cfg.safety, self.ik.lower, self.ik.upper)
@@ -446,6 +459,8 @@ class ControlLoop:
             q_set = safety.limit_setpoint(self._interp.sample(k), self.q_set, t)
             if self.velocity_feedforward:
                 v_hat = self._interp.rate_rad_per_tick * self.cfg.host_hz
+        if self.friction_ff is not None:
+            tau_hat = tau_hat + self.friction_ff.torque(q_set, q)
         checked = safety.finalize_command(self.law.command(q_set, tau_hat, v_hat, t), q, v, t)
         if checked is None:
             self._hold_last_command("command_not_finite")

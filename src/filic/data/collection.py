@@ -39,6 +39,19 @@ def camera_supersample_of(record: dict[str, Any]) -> int:
     return int(record.get("camera_supersample", 1))
 
 
+def recorded_friction_compensation(record: dict[str, Any]) -> float:
+    """The inner loop's Coulomb feed-forward (fraction of the identified level) that a recording, or a policy
+    config's ``extra`` copied from one, was made with; 0 (off) for those from before the setting."""
+    return float(record.get("friction_compensation", 0.0))
+
+
+def recorded_loop_friction_compensation(root: Path) -> float:
+    """The friction feed-forward a FILIC recording at ``root`` was made with (0 for other datasets)."""
+    if not collection_path(root).exists():
+        return 0.0
+    return recorded_friction_compensation(load_collection(root))
+
+
 def recorded_camera_supersample(root: Path) -> int | None:
     """Camera samples per pixel a FILIC recording was rendered with, or None for a dataset FILIC did not record."""
     if not collection_path(root).exists():

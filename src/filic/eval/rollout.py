@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from filic.data.collection import recorded_friction_compensation
 from filic.errors import FilicError
 from filic.eval.failures import failure_summary
 from filic.eval.stats import wilson_interval
@@ -49,6 +50,7 @@ class TrialJob:
     ensemble: bool = False
     keep_frames: bool = True
     trace: bool = False  # keep the per-tick trace (``TRACE_COLUMNS``)
+    friction_compensation: float | None = None  # None: as the policy's demonstrations were recorded
 
 
 _CACHE: dict[str, Any] = {}
@@ -56,13 +58,16 @@ _CACHE: dict[str, Any] = {}
 
 def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
                   image_hw: tuple[int, int] | None = None,
-                  estimator: str = "inverse_dynamics") -> tuple[Any, Any]:
+                  estimator: str = "inverse_dynamics",
+                  friction_compensation: float | None = None) -> tuple[Any, Any]:
     """The policy and its environment, cached per worker process. ``image_hw``: render at this size (a
-    recording's, for ``filic dagger``) instead of the policy's input size; the policy resizes either way."""
+    recording's, for ``filic dagger``) instead of the policy's input size; the policy resizes either way.
+    ``friction_compensation``: the inner loop's Coulomb feed-forward (``filic.control.friction_compensation``);
+    None runs it as the policy's demonstrations were recorded."""
     import torch
 
     torch.set_num_threads(1)
-    key = f"{checkpoint}|{profile}|{backend}|{ensemble}|{image_hw}|{estimator}"
+    key = f"{checkpoint}|{profile}|{backend}|{ensemble}|{image_hw}|{estimator}|{friction_compensation}"
     if _CACHE.get("key") != key:
         from filic.policy.inference import FilicPolicy
         from filic.sim.env import EnvConfig, PegInHoleEnv
@@ -71,8 +76,10 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
         height, width = image_hw or policy.config.image_size
         # render as the training data was rendered (checkpoints from before the setting saw point sampling)
         supersample = int(policy.config.extra.get("camera_supersample", 1))
+        compensation = (recorded_friction_compensation(policy.config.extra) if friction_compensation is None
+                        else friction_compensation)
         env = PegInHoleEnv(EnvConfig(profile=profile, estimator=estimator, image_hw=(int(height), int(width)),
-                                     camera_supersample=supersample))
+                                     camera_supersample=supersample, friction_compensation=compensation))
         first, _ = env.reset(seed=0)
         policy.check_features({k: {"shape": list(np.shape(v))} for k, v in first.items()},
                               what="the peg-in-hole environment")
@@ -82,7 +89,8 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
 
 def run_trial(job: TrialJob) -> dict[str, Any]:
     """One seeded evaluation episode."""
-    policy, env = worker_setup(job.checkpoint, job.profile, job.backend, job.ensemble)
+    policy, env = worker_setup(job.checkpoint, job.profile, job.backend, job.ensemble,
+                               friction_compensation=job.friction_compensation)
     obs, _ = env.reset(seed=job.seed)
     policy.reset()
     peak = 0.0
@@ -189,21 +197,26 @@ def summarize_trials(per_trial: list[dict[str, Any]]) -> dict[str, Any]:
 
 def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, seed: int = EVAL_SEED,
              profile: str = "default", backend: str = "auto", max_strips: int = 10,
-             execution: str = "chunk", trace_trials: tuple[int, ...] = ()) -> dict[str, Any]:
+             execution: str = "chunk", trace_trials: tuple[int, ...] = (),
+             friction_compensation: float | None = None) -> dict[str, Any]:
     """Run ``trials`` seeded trials (in ``workers`` processes); writes failures (and ``OUT/traces/`` of the
-    trials in ``trace_trials``) and returns the metrics."""
+    trials in ``trace_trials``) and returns the metrics. ``friction_compensation`` None: as recorded."""
     checkpoint = str(checkpoint)
     from filic.policy.inference import FilicPolicy
 
-    FilicPolicy.load(checkpoint, backend=backend)  # clear error now, and the ONNX export cached once
+    loaded = FilicPolicy.load(checkpoint, backend=backend)  # clear error now, and the ONNX export cached once
+    if friction_compensation is None:
+        friction_compensation = recorded_friction_compensation(loaded.config.extra)
+    if not 0.0 <= friction_compensation <= 1.0:
+        raise FilicError(f"friction compensation must be in 0..1, got {friction_compensation}")
     if execution not in EXECUTION_MODES:
         raise FilicError(f"unknown execution mode {execution!r} (known: {', '.join(EXECUTION_MODES)})")
     ensemble = execution == "ensemble"
     bad = sorted(i for i in trace_trials if not 0 <= i < trials)
     if bad:
         raise FilicError(f"trial {bad[0]} cannot be traced: the trials are 0..{trials - 1}")
-    jobs = [TrialJob(checkpoint, i, seed + i, profile, backend, ensemble, trace=i in trace_trials)
-            for i in range(trials)]
+    jobs = [TrialJob(checkpoint, i, seed + i, profile, backend, ensemble, trace=i in trace_trials,
+                     friction_compensation=friction_compensation) for i in range(trials)]
     t0 = time.perf_counter()
     results: list[dict[str, Any]] = []
     if workers <= 1:
@@ -233,6 +246,7 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         **summarize_trials(results),
         "seed": seed,
         "profile": profile,
+        "friction_compensation": friction_compensation,
         "workers": workers,
         "execution": execution,
         "seconds": time.perf_counter() - t0,
@@ -253,6 +267,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--execution", default="chunk", choices=EXECUTION_MODES,
                         help="chunk: each tick executes the first action of the newest chunk (receding horizon); "
                              "ensemble: ACT's temporal ensembling over all chunks that cover the tick")
+    parser.add_argument("--friction-compensation", type=float, default=None, metavar="C",
+                        help="inner-loop Coulomb feed-forward, fraction 0..1 of the identified level (default: as "
+                             "the policy's demonstrations were recorded)")
     parser.add_argument("--trace", default="", metavar="TRIALS",
                         help="comma-separated trial numbers (e.g. 0,3) whose per-tick state, command and wrench "
                              "go to OUT/traces/trace_XXX.csv and .png")
@@ -267,7 +284,8 @@ def main(argv: list[str]) -> int:
         raise FilicError(f"checkpoint not found: {args.checkpoint}")
     out = prepare_out(args.out)
     metrics = evaluate(args.checkpoint, args.trials, out, args.workers, args.seed, args.profile, args.backend,
-                       execution=args.execution, trace_trials=trace_trials)
+                       execution=args.execution, trace_trials=trace_trials,
+                       friction_compensation=args.friction_compensation)
     write_metrics(out, metrics)
     lo, hi = metrics["ci95"]
     ended = ", ".join(f"{n} {o}" for o, n in metrics["failures"]["counts"].items() if n)

@@ -384,9 +384,14 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
 
 
 def _dart_note(collection: dict[str, Any]) -> str:
-    """How the demonstrations' commands were perturbed (``filic collect --command-noise-mm``), if they were."""
+    """How the demonstrations' commands were perturbed (``filic collect --command-noise-mm``) and the inner loop's
+    friction feed-forward (``--friction-compensation``), where they differ from the paper's protocol."""
     noise = float(collection.get("command_noise_m") or 0.0)
-    return f"; DART: executed with {1000 * noise:g} mm command noise" if noise else ""
+    note = f"; DART: executed with {1000 * noise:g} mm command noise" if noise else ""
+    compensation = float(collection.get("friction_compensation") or 0.0)
+    if compensation:
+        note += f"; inner loop with {compensation:g} x the identified Coulomb friction fed forward"
+    return note
 
 
 def _previous_invocations(path: Path) -> list[dict[str, Any]]:

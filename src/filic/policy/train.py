@@ -26,7 +26,7 @@ import torch
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
 
-from filic.data.collection import recorded_camera_supersample
+from filic.data.collection import recorded_camera_supersample, recorded_loop_friction_compensation
 from filic.data.lerobot import LeRobotDataset
 from filic.errors import FilicError
 from filic.outputs import prepare_out, progress, summary, write_metrics
@@ -254,6 +254,9 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
         supersample = recorded_camera_supersample(ds.root)
         if supersample is not None:  # the simulated cameras' model, so that `filic eval` renders the same way
             cfg = dataclasses.replace(cfg, extra={**cfg.extra, "camera_supersample": supersample})
+        compensation = recorded_loop_friction_compensation(ds.root)
+        if compensation:  # the inner loop's friction feed-forward, so that `filic eval` runs the loop the same way
+            cfg = dataclasses.replace(cfg, extra={**cfg.extra, "friction_compensation": compensation})
         seed = args.seed
         torch.manual_seed(seed)
         model = FilicModel(cfg)

@@ -41,6 +41,7 @@ class EnvConfig:
     camera_supersample: int = 2  # samples per pixel and axis, averaged (sim/cameras.py); 1 = point sampling
     render: bool = True
     calibrate: bool = True  # calibrate the estimator on the plant (torque scale + friction) at start-up
+    friction_compensation: float = 0.0  # inner-loop Coulomb feed-forward, fraction of the identified level
     task: PegInHoleConfig = field(default_factory=PegInHoleConfig)
 
 
@@ -84,7 +85,8 @@ class PegInHoleEnv(gym.Env):
         hole = self.task.reset(self._rng)
         self.plant.set_joint_state(self.q_start)
         self.loop = ControlLoop(self.robot, self.plant,
-                                LoopConfig(estimator=self.cfg.estimator, calibration=self.calibration))
+                                LoopConfig(estimator=self.cfg.estimator, calibration=self.calibration,
+                                           friction_compensation=self.cfg.friction_compensation))
         obs = self.loop.start()
         self.steps = 0
         return self._observe(obs), {"hole_xy": hole, "success": False}

@@ -24,7 +24,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from filic.data.collection import camera_supersample_of, collection_path, load_collection
+from filic.data.collection import (
+    camera_supersample_of,
+    collection_path,
+    load_collection,
+    recorded_friction_compensation,
+)
 from filic.errors import FilicError
 from filic.outputs import progress, summary, write_json
 
@@ -73,6 +78,7 @@ class CollectJob:
     profile: str
     estimator: str
     command_noise_m: float = 0.0
+    friction_compensation: float = 0.0
 
 
 _ENV: Any = None
@@ -82,7 +88,8 @@ def _worker_env(job: CollectJob) -> Any:
     global _ENV
     from filic.sim.env import EnvConfig, PegInHoleEnv
 
-    cfg = EnvConfig(profile=job.profile, estimator=job.estimator, image_hw=job.image_hw)
+    cfg = EnvConfig(profile=job.profile, estimator=job.estimator, image_hw=job.image_hw,
+                    friction_compensation=job.friction_compensation)
     if _ENV is None or _ENV.cfg != cfg:
         _ENV = PegInHoleEnv(cfg)
     return _ENV
@@ -177,12 +184,15 @@ def open_writer(root: Path, image_hw: tuple[int, int], video: str | None) -> LeR
 
 def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_hw: tuple[int, int],
                      profile: str, estimator: str, max_attempt_factor: float = 1.5,
-                     video: str | None = None, command_noise_m: float = 0.0) -> dict[str, Any]:
+                     video: str | None = None, command_noise_m: float = 0.0,
+                     friction_compensation: float = 0.0) -> dict[str, Any]:
     """Record ``episodes`` successful expert demonstrations into ``root`` (resuming if it exists).
 
     ``command_noise_m`` > 0: DART (Laskey et al. 2017). The robot executes the expert's command plus Gaussian
     noise of this std (m, per axis, per tick, world frame); the recorded ``action`` stays the expert's command.
-    The joint torque then shows the lead of a command that is not the label, so a policy cannot just copy it."""
+    The joint torque then shows the lead of a command that is not the label, so a policy cannot just copy it.
+    ``friction_compensation``: the inner loop's Coulomb feed-forward (``filic.control.friction_compensation``),
+    kept in the record so that training and evaluation run the loop the same way."""
     from filic.sim.env import EnvConfig
 
     t0 = time.perf_counter()
@@ -195,15 +205,19 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     if record["attempts"] and float(record.get("command_noise_m", 0.0)) != command_noise_m:
         had = 1000 * float(record.get("command_noise_m", 0.0))
         raise FilicError(f"{root} was recorded with --command-noise-mm {had:g}: pass the same to resume it")
+    if record["attempts"] and recorded_friction_compensation(record) != friction_compensation:
+        raise FilicError(f"{root} was recorded with --friction-compensation {recorded_friction_compensation(record):g}:"
+                         f" pass the same to resume it")
     record.update(task="peg_in_hole", seed=seed, profile=profile, estimator=estimator, image_hw=list(image_hw),
-                  camera_supersample=supersample, video=writer.video_quality, command_noise_m=command_noise_m)
+                  camera_supersample=supersample, video=writer.video_quality, command_noise_m=command_noise_m,
+                  friction_compensation=friction_compensation)
     next_attempt = 1 + max((a["attempt"] for a in record["attempts"]), default=-1)
     max_attempts = int(np.ceil(episodes * max_attempt_factor)) + 3
     remaining = episodes - writer.num_episodes
     if remaining <= 0:
         writer.finalize()
         return record
-    jobs = [CollectJob(a, seed + a, a % 3 != 0, image_hw, profile, estimator, command_noise_m)
+    jobs = [CollectJob(a, seed + a, a % 3 != 0, image_hw, profile, estimator, command_noise_m, friction_compensation)
             for a in range(next_attempt, max_attempts)]
     bar = progress(range(remaining), desc="collect", total=remaining)
     bar_iter = iter(bar)
@@ -342,6 +356,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--command-noise-mm", type=float, default=0.0,
                         help="DART: execute the expert's command plus Gaussian noise of this std (mm, per axis and "
                         "tick); the recorded action stays the expert's command (scripted expert only)")
+    parser.add_argument("--friction-compensation", type=float, default=0.0, metavar="C",
+                        help="inner-loop Coulomb feed-forward, fraction 0..1 of the identified friction level "
+                        "(default 0: the paper's law); training and evaluation then run the loop the same way")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         raise FilicError("--episodes must be at least 1")
@@ -349,6 +366,8 @@ def main(argv: list[str]) -> int:
         raise FilicError("--command-noise-mm must be between 0 and 10 mm, and is for the scripted expert only")
     if args.workers < 1:
         raise FilicError("--workers must be at least 1")
+    if not 0.0 <= args.friction_compensation <= 1.0 or (args.friction_compensation and args.teleop):
+        raise FilicError("--friction-compensation must be between 0 and 1, and is for the scripted expert only")
     from filic.estimation.estimators import METHODS
     from filic.sim.profiles import get_profile
 
@@ -363,7 +382,8 @@ def main(argv: list[str]) -> int:
                                 args.video)
     else:
         record = collect_scripted(root, args.episodes, args.seed, args.workers, image_hw, args.profile,
-                                  args.estimator, video=args.video, command_noise_m=args.command_noise_mm / 1000)
+                                  args.estimator, video=args.video, command_noise_m=args.command_noise_mm / 1000,
+                                  friction_compensation=args.friction_compensation)
     size_mb = sum(p.stat().st_size for p in root.rglob("*") if p.is_file() and ".cache" not in p.parts) / 1e6
     record["dataset_size_mb"] = size_mb
     write_json(collection_path(root), record)

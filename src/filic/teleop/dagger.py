@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from filic.data.collection import collection_path, load_collection
+from filic.data.collection import collection_path, load_collection, recorded_friction_compensation
 from filic.errors import FilicError
 from filic.outputs import progress, summary, write_json
 
@@ -48,6 +48,7 @@ class RolloutJob:
     backend: str
     image_hw: tuple[int, int]
     estimator: str = "inverse_dynamics"
+    friction_compensation: float = 0.0
 
 
 def run_relabelled_rollout(job: RolloutJob) -> dict[str, Any]:
@@ -58,7 +59,8 @@ def run_relabelled_rollout(job: RolloutJob) -> dict[str, Any]:
 
     # executed as `filic eval` executes it (the newest chunk's first action, no ensembling), rendered as the
     # demonstrations were rendered
-    policy, env = worker_setup(job.checkpoint, job.profile, job.backend, False, job.image_hw, job.estimator)
+    policy, env = worker_setup(job.checkpoint, job.profile, job.backend, False, job.image_hw, job.estimator,
+                               job.friction_compensation)
     obs, info = env.reset(seed=job.seed)
     policy.reset()
     expert = ScriptedExpert(env.task, corrective=False, rng=np.random.default_rng(job.seed + 7_919))
@@ -125,7 +127,8 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
                    backend: str = "auto") -> dict[str, Any]:
     """Append ``episodes`` relabelled rollouts of ``checkpoint`` to a copy of ``demos`` at ``out`` (resumable).
 
-    The rollouts run on the demonstrations' plant profile and estimator, rendered as they were rendered."""
+    The rollouts run on the demonstrations' plant profile, estimator and inner loop, rendered as they were
+    rendered."""
     from filic.policy.inference import FilicPolicy
     from filic.teleop.collect import TASK_TEXT, open_writer, pool_results
 
@@ -161,7 +164,8 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     t0 = time.perf_counter()
     previous = float(dagger.get("seconds") or 0.0)
     if done < episodes:
-        jobs = [RolloutJob(str(checkpoint), i, first_seed + i, profile, backend, image_hw, estimator)
+        compensation = recorded_friction_compensation(record)
+        jobs = [RolloutJob(str(checkpoint), i, first_seed + i, profile, backend, image_hw, estimator, compensation)
                 for i in range(done, episodes)]
         bar = progress(pool_results(run_relabelled_rollout, jobs, workers), desc="dagger", total=len(jobs))
         try:
