@@ -250,10 +250,19 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--gains", default="tuned", choices=("tuned", "robot"), help="gain set of the loop")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--seconds", type=float, default=8.0, help="simulated seconds of the real-time-factor run")
+    parser.add_argument("--friction-compensation", type=float, default=0.0, metavar="C",
+                        help="Coulomb-friction feed-forward, fraction 0..1 of the level a calibration on the plant "
+                        "identifies (filic.control.friction_compensation); 0: the paper's law")
     args = parser.parse_args(argv)
-    out = prepare_out(args.out)
     robot = RobotConfig.load(args.robot)
-    config = LoopConfig(gains=args.gains)
+    calibration = None
+    if args.friction_compensation:
+        from filic.estimation.calibration import calibrate_plant
+
+        calibration = calibrate_plant(robot, args.profile, seed=args.seed)
+    config = LoopConfig(gains=args.gains, calibration=calibration,
+                        friction_compensation=args.friction_compensation).validate()
+    out = prepare_out(args.out)
     steps = ["tracking", "tracking (robot gains)", "contact", "real-time factor", "wall clock"]
     results: dict[str, dict[str, Any]] = {}
     for step in progress(steps, desc="bench control"):
@@ -297,6 +306,7 @@ def main(argv: list[str]) -> int:
         "robot": robot.name,
         "profile": args.profile,
         "gains": args.gains,
+        "friction_compensation": args.friction_compensation,
         "kp_nm_per_rad": gains.kp,
         "kd_nm_s_per_rad": gains.kd,
         "velocity_feedforward": vff,
