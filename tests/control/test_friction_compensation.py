@@ -36,6 +36,8 @@ def test_bad_settings_are_refused(fraction: float, band: float) -> None:
 def test_loop_needs_a_calibration_for_it() -> None:
     with pytest.raises(FilicError, match="needs an estimator calibration"):
         LoopConfig(friction_compensation=0.5).validate()
+    with pytest.raises(FilicError, match="stiction band needs"):
+        LoopConfig(estimator_stiction=True).validate()
     with pytest.raises(FilicError, match=r"in 0\.\.1"):
         LoopConfig(friction_compensation=2.0).validate()
 
@@ -65,3 +67,9 @@ def test_feed_forward_shrinks_the_deadband_on_the_plant() -> None:
     # the term rides in the MIT command's tau_ff, on top of the twin's gravity + Coriolis
     extra = loop.last_command.tau_ff - loop.feedforward.tau
     np.testing.assert_allclose(extra, loop.friction_ff.torque(loop.last_command.q_des, loop.state.q), atol=1e-9)
+
+
+def test_env_turns_the_estimators_stiction_band_on() -> None:
+    env = PegInHoleEnv(EnvConfig(render=False, estimator_stiction=True))
+    env.reset(seed=0)
+    assert env.loop is not None and env.loop.estimator.stiction and env.loop.estimator.friction is not None

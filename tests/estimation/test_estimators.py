@@ -180,3 +180,37 @@ def test_torque_scale_fit_recovers_scale():
     loaded = expected / true_scale + 1.0
     scale = fit_torque_scale(loaded, np.ones_like(loaded), expected)
     np.testing.assert_allclose(scale, true_scale, rtol=1e-9)
+
+
+def test_stiction_band_shrinks_residuals_at_rest_only() -> None:
+    """With ``stiction`` a residual within the friction's static band reads as no torque at rest; sliding joints
+    and the tare are unaffected."""
+    from filic.estimation.estimators import make_estimator
+    from filic.estimation.friction import FrictionModel
+    from filic.estimation.twin import DigitalTwin
+    from filic.robots.config import RobotConfig
+
+    robot = RobotConfig.load("airbot_play")
+    twin = DigitalTwin(robot)
+    q = np.array(robot.home_q_rad, dtype=float)
+    rest, sliding = np.zeros(6), np.full(6, 1.0)
+    friction = FrictionModel(np.full(6, 0.3), np.zeros(6))
+    plain = make_estimator("inverse_dynamics", twin, friction)
+    banded = make_estimator("inverse_dynamics", DigitalTwin(robot), friction)
+    banded.stiction = True
+    twin.sync(q, rest)
+    tau_g = twin.bias().copy()
+    push = np.array([0.2, -0.5, 0.0, 0.0, 0.0, 0.0])  # 0.2 Nm inside the band, 0.5 Nm beyond it
+    plain.update_arrays(q, rest, tau_g + push)
+    banded.update_arrays(q, rest, tau_g + push)
+    np.testing.assert_allclose(plain.residual, push, atol=1e-9)
+    np.testing.assert_allclose(banded.residual, [0.0, -0.2, 0, 0, 0, 0], atol=1e-9)
+    twin.sync(q, sliding)
+    tau_slide = twin.bias() + friction.torque(sliding) + push
+    banded.update_arrays(q, sliding, tau_slide)
+    np.testing.assert_allclose(banded.residual, push, atol=2e-3)  # the band fades out once sliding
+    from filic.robots.interface import JointState
+
+    bias = banded.tare([JointState(q, rest, tau_g + push)])
+    np.testing.assert_allclose(bias, push, atol=1e-9)  # the tare takes the whole residual
+    assert banded.stiction

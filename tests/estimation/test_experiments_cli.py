@@ -40,9 +40,15 @@ def test_dynamic_cli_reports_every_method(tmp_path):
     out = tmp_path / "dyn"
     assert main(["estimator", "dynamic", "--out", str(out), "--profile", "default"]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["duration_s"] == 14.0
-    names = set(metrics["methods"])
-    assert {"inverse_dynamics", "momentum_observer", "inverse_dynamics+cal"} <= names
+    assert metrics["duration_s"] == 16.0
+    methods = metrics["methods"]
+    assert {"inverse_dynamics", "momentum_observer", "inverse_dynamics+cal", "inverse_dynamics+cal+stiction"} <= set(
+        methods)
+    # still in the air after the lift, friction holds the springs: the stiction band removes most of what that
+    # reads as force, and pays for it in the static press (a contact at rest loses up to F_c per joint)
+    cal, band = methods["inverse_dynamics+cal"], methods["inverse_dynamics+cal+stiction"]
+    assert band["force_rmse_free_rest_n"] < 0.5 * cal["force_rmse_free_rest_n"]
+    assert band["force_rmse_press_n"] > cal["force_rmse_press_n"]
     for m in metrics["methods"].values():
         assert {"force_rmse_n", "torque_rmse_nm", "force_rmse_contact_n"} <= set(m)
     # holding a steady press on the desk, the paper's estimator is within 1.5 N of the truth

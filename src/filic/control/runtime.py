@@ -86,6 +86,9 @@ class LoopConfig:
     # identified level (0 = off, the paper's law; needs ``calibration``), tanh width as a fraction of F_c / K
     friction_compensation: float = 0.0
     friction_band: float = 0.5
+    # the estimator shrinks residuals by the friction's static band (filic.estimation.estimators; needs
+    # ``calibration``): a free arm at rest reads no force, a contact at rest loses up to F_c per joint
+    estimator_stiction: bool = False
 
     def validate(self) -> LoopConfig:
         for name in ("outer_hz", "host_hz", "motor_hz"):
@@ -105,6 +108,8 @@ class LoopConfig:
             raise FilicError(f"friction_compensation must be in 0..1, got {self.friction_compensation}")
         if self.friction_compensation > 0 and self.calibration is None:
             raise FilicError("friction compensation needs an estimator calibration (its identified friction model)")
+        if self.estimator_stiction and self.calibration is None:
+            raise FilicError("the estimator's stiction band needs an estimator calibration (its friction model)")
         self.ik.validate()
         self.safety.validate()
         return self
@@ -177,6 +182,7 @@ class ControlLoop:
                 raise FilicError(f"the estimator calibration is for {np.size(cfg.calibration.torque_scale)} joints, "
                                  f"the robot has {n}")
             cfg.calibration.apply(self.estimator)
+            self.estimator.stiction = cfg.estimator_stiction
         self.feedforward = FeedForward(self.twin, coriolis=cfg.coriolis)
         self.friction_ff: FrictionCompensation | None = None
         if cfg.friction_compensation > 0 and cfg.calibration is not None:

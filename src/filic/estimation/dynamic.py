@@ -1,10 +1,13 @@
 """``filic estimator dynamic``: estimators against plant truth in motion and in contact with the desk.
 
-A 14 s scripted run of the full inner loop (IK -> impedance at 2 kHz -> plant, on the desk scene):
+A 16 s scripted run of the full inner loop (IK -> impedance at 2 kHz -> plant, on the desk scene):
 settle (1 s), fast free motion (a 16 cm circle at 0.25 m/s, 4 s), move down over the desk, press the tool
-(command 5 mm into it), hold, slide 8 cm while pressing and back (4 cm/s), lift off. Every estimator variant is
-fed the same 250 Hz readings; "+cal" variants use the plant calibration (torque-constant scale from a known mass,
-friction identified from free motion, ``filic.estimation.calibration``), all variants are tared at the start.
+(command 5 mm into it), hold, slide 8 cm while pressing and back (4 cm/s), lift off, hold still in the air (2 s).
+Every estimator variant is fed the same 250 Hz readings; "+cal" variants use the plant calibration
+(torque-constant scale from a known mass, friction identified from free motion, ``filic.estimation.calibration``),
+"+stiction" ones also shrink residuals by the friction's static band (``filic.estimation.estimators``); all
+variants are tared at the start. ``force_rmse_free_rest_n`` is the error while the arm holds still in the air
+after the lift (from 14.5 s): what joint friction, holding the springs, makes an estimator read with no contact.
 Contact samples are those where the true force exceeds 1 N. The metrics give the error against the raw truth, against
 the truth low-passed at 10 Hz (zero phase, ``force_rmse_contact_lowpass_n``: what 250 Hz joint torques can follow)
 and during the static press alone (``force_rmse_press_n``). The desk contact's friction reference (``scene.xml``,
@@ -27,7 +30,8 @@ from filic.robots.config import RobotConfig
 from filic.sim.plant import Plant
 from filic.sim.profiles import PROFILES
 
-DURATION_S = 14.0
+DURATION_S = 16.0
+REST_FROM_S = 14.5  # still in the air after the lift
 HOME = np.array([0.32, 0.0, 0.20])
 PRESS_M = 0.005  # command depth below the desk surface (m)
 
@@ -75,6 +79,8 @@ def run_dynamic(robot: RobotConfig, profile: str, seed: int = 0) -> dict:
     for method in METHODS:
         variants[method] = make_estimator(method, DigitalTwin(robot))
         variants[f"{method}+cal"] = calibration.apply(make_estimator(method, DigitalTwin(robot)))
+        variants[f"{method}+cal+stiction"] = calibration.apply(make_estimator(method, DigitalTwin(robot)))
+        variants[f"{method}+cal+stiction"].stiction = True
     loop = ControlLoop(robot, plant, LoopConfig(tare_ticks=25))
     loop.start()
     tare_states = [plant.read() for _ in range(10)]
@@ -97,6 +103,7 @@ def run_dynamic(robot: RobotConfig, profile: str, seed: int = 0) -> dict:
     smooth = _lowpass(truth, LOWPASS_HZ, loop.cfg.host_hz)
     contact_smooth = np.linalg.norm(smooth[:, :3], axis=1) > 1.0
     pressing = (times > 8.2) & (times < 9.0)
+    resting = (times > REST_FROM_S) & ~contact
     methods = {}
     for name, wrenches in est_log.items():
         err = wrenches - truth
@@ -109,6 +116,8 @@ def run_dynamic(robot: RobotConfig, profile: str, seed: int = 0) -> dict:
             "force_rmse_contact_n": float(np.sqrt(np.mean(np.sum(err[contact, :3] ** 2, axis=1))))
             if contact.any() else None,
             "force_rmse_free_n": float(np.sqrt(np.mean(np.sum(err[~contact, :3] ** 2, axis=1)))),
+            "force_rmse_free_rest_n": float(np.sqrt(np.mean(np.sum(err[resting, :3] ** 2, axis=1))))
+            if resting.any() else None,
         }
     return {"methods": methods, "times": times, "truth": truth, "estimates": est_log, "contact": contact,
             "calibration": calibration, "peak_true_force_n": float(np.max(np.linalg.norm(truth[:, :3], axis=1)))}
@@ -138,7 +147,7 @@ def _plot(out, res: dict, best: str) -> None:
     axes[3].legend(fontsize=7)
     for ax in axes:
         ax.fill_between(t, *ax.get_ylim(), where=res["contact"], color="orange", alpha=0.1, lw=0)
-    for x, text in ((1, "circle 0.25 m/s"), (7, "press"), (9, "slide"), (13, "lift")):
+    for x, text in ((1, "circle 0.25 m/s"), (7, "press"), (9, "slide"), (13, "lift"), (14, "rest")):
         axes[0].annotate(text, (x, axes[0].get_ylim()[1]), fontsize=7, va="top")
     fig.suptitle("Wrench estimate vs plant truth (shaded: contact)")
     fig.tight_layout()

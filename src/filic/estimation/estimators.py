@@ -16,6 +16,12 @@ Methods (``make_estimator(name, twin)``):
 
 All take an optional ``FrictionModel`` (joint Coulomb + viscous, added to tau_model) and a tare: a joint-space
 bias measured while nothing touches the robot and subtracted from every later residual.
+
+``stiction = True`` (beyond the paper; needs the friction model) treats the part of each joint's residual that
+friction could be holding as unknown: at rest a joint spring's torque of up to F_c can be held by friction
+rather than by a contact, so the residual is shrunk towards 0 by ``FrictionModel.static_band(v)`` (F_c at
+rest, 0 once sliding). A free arm at rest then reads no force; the price is that a contact at rest loses up
+to F_c per joint of its torque (measured in ``filic estimator dynamic`` and ``static-load``).
 """
 
 from __future__ import annotations
@@ -56,6 +62,8 @@ class WrenchEstimator:
         self._direct = twin._identity_order
         self.wrench = np.zeros(6)
         self.residual = np.zeros(self.n)
+        self.stiction = False  # shrink residuals by the friction's static band (see the module docstring)
+        self._taring = False
 
     def reset(self) -> None:
         """Forget filter state (not the tare)."""
@@ -78,6 +86,9 @@ class WrenchEstimator:
         if self.friction is not None:
             residual = residual - self.friction.torque(v)
         residual = residual - self.bias
+        if self.stiction and self.friction is not None and not self._taring:
+            band = self.friction.static_band(v)
+            residual = np.sign(residual) * np.maximum(np.abs(residual) - band, 0.0)
         jac = self._jac if self._direct else self._jac[:, self.twin.vadr]
         try:
             wrench = solve_transpose(jac, residual)
@@ -118,9 +129,13 @@ class WrenchEstimator:
         self.bias = np.zeros(self.n)
         self.reset()
         residuals = []
-        for s in states:
-            self.update(s)
-            residuals.append(self.residual.copy())
+        self._taring = True  # the bias is the whole residual at rest, before any stiction band
+        try:
+            for s in states:
+                self.update(s)
+                residuals.append(self.residual.copy())
+        finally:
+            self._taring = False
         self.bias = np.mean(residuals, axis=0)
         self.reset()
         return self.bias

@@ -2,7 +2,8 @@
 
 The motors must supply ``tau_f(v) = f_c tanh(v / v_eps) + b v`` (Nm) on top of what the rigid-body model
 needs; the estimators add it to the model torque so that it does not read as an external wrench.
-At rest (|v| << v_eps) the model predicts no friction: static friction is indeterminate.
+At rest (|v| << v_eps) the model predicts no friction: static friction is indeterminate, anywhere in
++-F_c (``static_band``).
 """
 
 from __future__ import annotations
@@ -25,6 +26,11 @@ class FrictionModel:
     def torque(self, v: np.ndarray) -> np.ndarray:
         """Friction torque (Nm) the motors spend at joint velocity v (rad/s)."""
         return self.coulomb_nm * np.tanh(v / self.v_eps_rad_s) + self.viscous_nm_s_per_rad * v
+
+    def static_band(self, v: np.ndarray) -> np.ndarray:
+        """Per joint, how much torque (Nm, >= 0) friction may be holding at velocity v (rad/s) beyond what
+        ``torque`` predicts: the full Coulomb level at rest, fading to 0 once the joint slides (|v| >> v_eps)."""
+        return self.coulomb_nm * (1.0 - np.abs(np.tanh(v / self.v_eps_rad_s)))
 
     @staticmethod
     def identify(

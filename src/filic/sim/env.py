@@ -42,6 +42,7 @@ class EnvConfig:
     render: bool = True
     calibrate: bool = True  # calibrate the estimator on the plant (torque scale + friction) at start-up
     friction_compensation: float = 0.0  # inner-loop Coulomb feed-forward, fraction of the identified level
+    estimator_stiction: bool = False  # the estimator's static friction band (filic.estimation.estimators)
     task: PegInHoleConfig = field(default_factory=PegInHoleConfig)
 
 
@@ -86,7 +87,8 @@ class PegInHoleEnv(gym.Env):
         self.plant.set_joint_state(self.q_start)
         self.loop = ControlLoop(self.robot, self.plant,
                                 LoopConfig(estimator=self.cfg.estimator, calibration=self.calibration,
-                                           friction_compensation=self.cfg.friction_compensation))
+                                           friction_compensation=self.cfg.friction_compensation,
+                                           estimator_stiction=self.cfg.estimator_stiction))
         obs = self.loop.start()
         self.steps = 0
         return self._observe(obs), {"hole_xy": hole, "success": False}
