@@ -5,10 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from filic.control.bench import deadband
 from filic.control.friction_compensation import FrictionCompensation
 from filic.control.runtime import LoopConfig
 from filic.errors import FilicError
+from filic.estimation.calibration import calibrate_plant
 from filic.estimation.friction import FrictionModel
+from filic.robots.config import RobotConfig
 from filic.sim.env import EnvConfig, PegInHoleEnv
 
 
@@ -42,31 +45,27 @@ def test_loop_needs_a_calibration_for_it() -> None:
         LoopConfig(friction_compensation=2.0).validate()
 
 
-def _sink_mm(env: PegInHoleEnv, lead_mm: float) -> float:
-    """How far (mm) the tip sinks in 1 s towards a fixed target ``lead_mm`` below it, after a 1 s settle."""
-    obs, _ = env.reset(seed=1)
-    for _ in range(25):
-        obs, *_ = env.step(obs["observation.state"].astype(float))
-    start = env.plant.tcp_pose()[0].copy()
-    target = start - np.array([0.0, 0.0, lead_mm / 1000])
-    for _ in range(25):
-        env.step(target)
-    return float((start[2] - env.plant.tcp_pose()[0][2]) * 1000)
-
-
 def test_feed_forward_shrinks_the_deadband_on_the_plant() -> None:
-    """On the default plant (friction up to 0.47 Nm, which the twin lacks) a target 0.35 mm below the tip moves
-    the tip well under half-way without the term (friction holds the spring) and most of the way with it."""
-    plain = _sink_mm(PegInHoleEnv(EnvConfig(render=False)), 0.35)
-    compensated_env = PegInHoleEnv(EnvConfig(render=False, friction_compensation=1.0))
-    compensated = _sink_mm(compensated_env, 0.35)
-    assert plain < 0.5 * 0.35
-    assert compensated > 0.6 * 0.35 and compensated > 1.5 * plain
-    loop = compensated_env.loop
+    """On the default plant (friction up to 0.47 Nm, which the twin lacks) a target re-led 0.3 mm below the tip
+    leaves the arm standing without the term (friction holds the springs) and moves it with the term."""
+    robot = RobotConfig.load("airbot_play")
+    calibration = calibrate_plant(robot, "default")
+    sink = {c: deadband(robot, "default", LoopConfig(calibration=calibration, friction_compensation=c),
+                        leads_mm=(0.3,))["sink_mm_per_tick"][0] for c in (0.0, 1.0)}
+    assert sink[0.0] < 0.05 * 0.3 and sink[1.0] > 0.3 * 0.3
+
+
+def test_env_runs_the_term_in_the_mit_command() -> None:
+    env = PegInHoleEnv(EnvConfig(render=False, friction_compensation=1.0))
+    obs, _ = env.reset(seed=1)
+    for _ in range(5):
+        obs, *_ = env.step(obs["observation.state"] - np.array([0.0, 0.0, 0.001]))
+    loop = env.loop
     assert loop is not None and loop.friction_ff is not None and loop.last_command is not None
     # the term rides in the MIT command's tau_ff, on top of the twin's gravity + Coriolis
     extra = loop.last_command.tau_ff - loop.feedforward.tau
     np.testing.assert_allclose(extra, loop.friction_ff.torque(loop.last_command.q_des, loop.state.q), atol=1e-9)
+    assert np.any(np.abs(extra) > 0.05)
 
 
 def test_env_turns_the_estimators_stiction_band_on() -> None:

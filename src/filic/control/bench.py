@@ -16,6 +16,10 @@
    no rendering, no policy) over a scripted back-and-forth path; also simulated / CPU time of the process,
    which other load on a shared machine disturbs less.
 5. Wall clock: one second paced by sleep-until scheduling (the hardware mode): host-tick period error.
+6. Friction deadband: from rest at home, for 1 s every outer tick commands the present TCP (as the twin
+   sees it) plus a small lead straight down; how far the true TCP sinks per tick, for leads of 0.1-1 mm. Joint
+   Coulomb friction holds the arm against small leads (the breakaway lead is where it starts to follow);
+   ``--friction-compensation`` shrinks it (``filic.control.friction_compensation``).
 """
 
 from __future__ import annotations
@@ -163,6 +167,29 @@ def contact(robot: RobotConfig, profile: str, config: LoopConfig, seed: int = 0,
     }
 
 
+DEADBAND_LEADS_MM = (0.1, 0.2, 0.3, 0.5, 0.7, 1.0)
+
+
+def deadband(robot: RobotConfig, profile: str, config: LoopConfig, seed: int = 0,
+             leads_mm: tuple[float, ...] = DEADBAND_LEADS_MM, seconds: float = 1.0) -> dict[str, Any]:
+    """Sink per outer tick (mm, true TCP) of a target re-led ``lead`` mm below the TCP, from rest, per lead."""
+    sink = []
+    for lead in leads_mm:
+        plant = Plant(robot, profile=profile, seed=seed)
+        loop = ControlLoop(robot, plant, config)
+        home = loop.start().ee_pos.copy()
+        for _ in range(round(0.5 * loop.cfg.outer_hz)):  # settle
+            obs = loop.step_outer(home)
+        start = plant.tcp_pose()[0][2]
+        ticks = round(seconds * loop.cfg.outer_hz)
+        for _ in range(ticks):
+            obs = loop.step_outer(obs.ee_pos - np.array([0.0, 0.0, lead / 1000]))
+        sink.append(float((start - plant.tcp_pose()[0][2]) * 1000 / ticks))
+    moving = [lead for lead, v in zip(leads_mm, sink, strict=True) if v >= 0.25 * lead]
+    return {"leads_mm": list(leads_mm), "sink_mm_per_tick": sink,
+            "breakaway_lead_mm": min(moving) if moving else None}
+
+
 def realtime_factor(robot: RobotConfig, profile: str, config: LoopConfig, seconds: float = 8.0,
                     seed: int = 0) -> dict[str, Any]:
     """Closed-loop simulated/wall time over a back-and-forth path; and the host tick timing of that run."""
@@ -263,7 +290,7 @@ def main(argv: list[str]) -> int:
     config = LoopConfig(gains=args.gains, calibration=calibration,
                         friction_compensation=args.friction_compensation).validate()
     out = prepare_out(args.out)
-    steps = ["tracking", "tracking (robot gains)", "contact", "real-time factor", "wall clock"]
+    steps = ["tracking", "tracking (robot gains)", "contact", "real-time factor", "wall clock", "deadband"]
     results: dict[str, dict[str, Any]] = {}
     for step in progress(steps, desc="bench control"):
         if step == "tracking":
@@ -274,9 +301,11 @@ def main(argv: list[str]) -> int:
             results[step] = contact(robot, args.profile, config, args.seed)
         elif step == "real-time factor":
             results[step] = realtime_factor(robot, args.profile, config, args.seconds, args.seed)
-        else:
+        elif step == "wall clock":
             results[step] = wall_clock(robot, args.profile, config, 1.0, args.seed)
-    track, track_robot, press, rtf, wall = (results[s] for s in steps)
+        else:
+            results[step] = deadband(robot, args.profile, config, args.seed)
+    track, track_robot, press, rtf, wall, dead = (results[s] for s in steps)
     gains, vff = resolve_gains(robot, config.gains)
     metrics = {
         "host_tick_us_median": rtf["host_tick_us_median"],
@@ -303,6 +332,9 @@ def main(argv: list[str]) -> int:
         "contact_bounce_s": press["bounce_s"],
         "contact_force_estimated_n": press["estimated_n"],
         "contact_stiffness_zz_n_per_m": press["stiffness_zz_n_per_m"],
+        "deadband_leads_mm": dead["leads_mm"],
+        "deadband_sink_mm_per_tick": dead["sink_mm_per_tick"],
+        "deadband_breakaway_lead_mm": dead["breakaway_lead_mm"],
         "robot": robot.name,
         "profile": args.profile,
         "gains": args.gains,
@@ -321,6 +353,7 @@ def main(argv: list[str]) -> int:
         f"bench control: tracking {track['rms_mm']:.2f} mm RMS ({track_robot['rms_mm']:.2f} at robot gains), "
         f"contact {press['force_n']:.2f} N vs {press['predicted_n']:.2f} N predicted "
         f"(overshoot {press['overshoot_n']:.2f} N, std {press['force_std_n']:.3f} N), "
-        f"host tick {rtf['host_tick_us_median']:.0f} us, real-time x{rtf['realtime_factor']:.1f} -> {out}"
+        f"host tick {rtf['host_tick_us_median']:.0f} us, real-time x{rtf['realtime_factor']:.1f}, "
+        f"friction deadband: the arm follows a lead of {dead['breakaway_lead_mm']} mm -> {out}"
     )
     return 0
