@@ -74,4 +74,3 @@ def test_friction_compensation_is_recorded_and_kept_on_resume(tmp_path, capsys):
     assert main([*args[:2], "2", *args[3:]]) == 2
     assert "--friction-compensation 0.8" in capsys.readouterr().err
     assert main([*args[:-1], str(tmp_path / "x"), "--friction-compensation", "1.5"]) == 2
-    assert main([*args[:-1], str(tmp_path / "y"), "--friction-compensation", "0.5", "--teleop", "keyboard"]) == 2

@@ -130,6 +130,13 @@ def _check_camera_model(root: Path, record: dict[str, Any], supersample: int) ->
                          f"this version renders with {supersample}: record into a new folder")
 
 
+def _check_loop(root: Path, record: dict[str, Any], friction_compensation: float) -> None:
+    """FilicError when resuming a recording made with another inner-loop friction feed-forward."""
+    had = recorded_friction_compensation(record)
+    if record["attempts"] and had != friction_compensation:
+        raise FilicError(f"{root} was recorded with --friction-compensation {had:g}: pass the same to resume it")
+
+
 def _save_collection(root: Path, record: dict[str, Any], seconds: float) -> None:
     attempts = record["attempts"]
     saved = [a for a in attempts if a["saved"]]
@@ -205,9 +212,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     if record["attempts"] and float(record.get("command_noise_m", 0.0)) != command_noise_m:
         had = 1000 * float(record.get("command_noise_m", 0.0))
         raise FilicError(f"{root} was recorded with --command-noise-mm {had:g}: pass the same to resume it")
-    if record["attempts"] and recorded_friction_compensation(record) != friction_compensation:
-        raise FilicError(f"{root} was recorded with --friction-compensation {recorded_friction_compensation(record):g}:"
-                         f" pass the same to resume it")
+    _check_loop(root, record, friction_compensation)
     record.update(task="peg_in_hole", seed=seed, profile=profile, estimator=estimator, image_hw=list(image_hw),
                   camera_supersample=supersample, video=writer.video_quality, command_noise_m=command_noise_m,
                   friction_compensation=friction_compensation)
@@ -250,7 +255,8 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
 
 
 def collect_teleop(root: Path, episodes: int, device_name: str, image_hw: tuple[int, int], profile: str,
-                   estimator: str, seed: int, video: str | None = None) -> dict[str, Any]:
+                   estimator: str, seed: int, video: str | None = None,
+                   friction_compensation: float = 0.0) -> dict[str, Any]:
     """Record demonstrations driven by a person (keyboard or gamepad) with vibro-haptic feedback."""
     from filic.sim.env import EnvConfig, PegInHoleEnv
     from filic.teleop.devices import make_device
@@ -264,12 +270,15 @@ def collect_teleop(root: Path, episodes: int, device_name: str, image_hw: tuple[
             haptic = PygameRumble(getattr(device, "joystick", None))
         except FilicError as exc:  # a pad without rumble still drives the arm
             print(f"filic: no rumble ({exc}); haptic feedback off", flush=True)
-    env = PegInHoleEnv(EnvConfig(profile=profile, estimator=estimator, image_hw=image_hw))
+    env = PegInHoleEnv(EnvConfig(profile=profile, estimator=estimator, image_hw=image_hw,
+                                 friction_compensation=friction_compensation))
     viewer = _contact_viewer(env)
     writer = open_writer(root, image_hw, video)
     record = load_collection(root)
     _check_camera_model(root, record, env.cfg.camera_supersample)
+    _check_loop(root, record, friction_compensation)
     record["camera_supersample"] = env.cfg.camera_supersample
+    record["friction_compensation"] = friction_compensation
     record["video"] = writer.video_quality
     t0 = time.perf_counter()
     try:
@@ -366,8 +375,8 @@ def main(argv: list[str]) -> int:
         raise FilicError("--command-noise-mm must be between 0 and 10 mm, and is for the scripted expert only")
     if args.workers < 1:
         raise FilicError("--workers must be at least 1")
-    if not 0.0 <= args.friction_compensation <= 1.0 or (args.friction_compensation and args.teleop):
-        raise FilicError("--friction-compensation must be between 0 and 1, and is for the scripted expert only")
+    if not 0.0 <= args.friction_compensation <= 1.0:
+        raise FilicError("--friction-compensation must be between 0 and 1")
     from filic.estimation.estimators import METHODS
     from filic.sim.profiles import get_profile
 
