@@ -18,7 +18,8 @@
 5. Wall clock: one second paced by sleep-until scheduling (the hardware mode): host-tick period error.
 6. Friction deadband: from rest at home, for 1 s every outer tick commands the present TCP (as the twin
    sees it) plus a small lead straight down; how far the true TCP sinks per tick, for leads of 0.1-1 mm. Joint
-   Coulomb friction holds the arm against small leads (the breakaway lead is where it starts to follow);
+   Coulomb friction holds the arm against small leads (the breakaway lead is the smallest lead that the TCP
+   follows by a quarter of it or more per tick);
    ``--friction-compensation`` shrinks it (``filic.control.friction_compensation``).
 """
 
@@ -349,11 +350,13 @@ def main(argv: list[str]) -> int:
     }
     write_metrics(out, metrics)
     _plot(out, track, press)
+    lead = dead["breakaway_lead_mm"]
+    breakaway = f"the arm follows from a {lead:g} mm lead" if lead is not None else "no lead up to 1 mm moves the arm"
     summary(
         f"bench control: tracking {track['rms_mm']:.2f} mm RMS ({track_robot['rms_mm']:.2f} at robot gains), "
         f"contact {press['force_n']:.2f} N vs {press['predicted_n']:.2f} N predicted "
         f"(overshoot {press['overshoot_n']:.2f} N, std {press['force_std_n']:.3f} N), "
         f"host tick {rtf['host_tick_us_median']:.0f} us, real-time x{rtf['realtime_factor']:.1f}, "
-        f"friction deadband: the arm follows a lead of {dead['breakaway_lead_mm']} mm -> {out}"
+        f"friction deadband: {breakaway} -> {out}"
     )
     return 0
