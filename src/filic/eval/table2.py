@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from filic.data.collection import load_collection
+from filic.data.collection import load_collection, recorded_friction_compensation
 from filic.errors import FilicError
 from filic.eval.stats import compare_rates
 from filic.outputs import prepare_out, summary, write_json, write_metrics
@@ -388,7 +388,7 @@ def _dart_note(collection: dict[str, Any]) -> str:
     friction feed-forward (``--friction-compensation``), where they differ from the paper's protocol."""
     noise = float(collection.get("command_noise_m") or 0.0)
     note = f"; DART: executed with {1000 * noise:g} mm command noise" if noise else ""
-    compensation = float(collection.get("friction_compensation") or 0.0)
+    compensation = recorded_friction_compensation(collection)
     if compensation:
         note += f"; inner loop with {compensation:g} x the identified Coulomb friction fed forward"
     return note
