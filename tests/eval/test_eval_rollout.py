@@ -64,6 +64,17 @@ def test_eval_with_temporal_ensembling(tiny_run, tmp_path):
     assert json.loads((out / "metrics.json").read_text())["execution"] == "ensemble"
 
 
+def test_eval_action_steps(tiny_run, tmp_path):
+    out = tmp_path / "steps"
+    assert main(["eval", "--checkpoint", str(tiny_run), "--trials", "1", "--out", str(out), "--workers", "1",
+                 "--action-steps", "5", "--backend", "torch"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["execution"] == "chunk" and metrics["action_steps"] == 5
+    for bad in (["--action-steps", "0"], ["--action-steps", "26"], ["--action-steps", "2", "--execution", "ensemble"]):
+        assert main(["eval", "--checkpoint", str(tiny_run), "--trials", "1", "--out", str(tmp_path / "b"),
+                     *bad]) == 2
+
+
 def test_eval_renders_the_cameras_as_the_training_data_was_rendered(tiny_run, tmp_path):
     """The checkpoint remembers the recording's camera model; one from before the setting gets point sampling."""
     import shutil

@@ -12,6 +12,7 @@ import torch
 from policy_fixtures import TINY, tiny_set_args
 
 from filic.data.lerobot import LeRobotDataset
+from filic.errors import FilicError
 from filic.policy import train
 from filic.policy.configuration_filic import make_config
 from filic.policy.export import export_onnx
@@ -67,6 +68,28 @@ def test_act_is_forward_plus_temporal_ensembling(tiny_run: Path, tiny_dataset: P
     np.testing.assert_allclose(policy.act(obs[0]), chunks[0, 0], rtol=1e-6)
     # the output is in dataset units (EE target, m): near the recorded targets, not normalised values
     assert np.all(np.abs(acted - np.stack([o["observation.state"] for o in obs])) < 0.5)
+
+
+def test_action_steps_execute_the_chunk_open_loop(tiny_run: Path, tiny_dataset: Path) -> None:
+    """action_steps=n: ticks 0..n-1 are the first chunk's targets 0..n-1 whatever the observations; tick n runs
+    the policy again on its own observation; reset drops the rest of the chunk."""
+    obs = _episode_obs(tiny_dataset)
+    policy = FilicPolicy.load(tiny_run, backend="torch", ensemble=False, action_steps=4)
+    chunks = [policy.predict_chunk(o) for o in obs[:6]]
+    acted = np.stack([policy.act(o) for o in obs[:6]])
+    np.testing.assert_allclose(acted[:4], chunks[0][:4], rtol=1e-6)
+    np.testing.assert_allclose(acted[4:6], chunks[4][:2], rtol=1e-6)
+    assert not np.allclose(chunks[0][1], chunks[1][0])  # open loop is not the receding horizon here
+    policy.reset()
+    np.testing.assert_allclose(policy.act(obs[3]), chunks[3][0], rtol=1e-6)
+    receding = FilicPolicy.load(tiny_run, backend="torch", ensemble=False)
+    np.testing.assert_allclose(np.stack([receding.act(o) for o in obs[:3]]), np.stack([c[0] for c in chunks[:3]]),
+                               rtol=1e-6)
+    for bad in (0, 26):
+        with pytest.raises(FilicError, match="action steps"):
+            FilicPolicy.load(tiny_run, backend="torch", ensemble=False, action_steps=bad)
+    with pytest.raises(FilicError, match="ensembling"):
+        FilicPolicy.load(tiny_run, backend="torch", ensemble=True, action_steps=2)
 
 
 def test_onnx_backend_matches_torch(tiny_run: Path, tiny_dataset: Path) -> None:

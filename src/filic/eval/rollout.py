@@ -1,6 +1,6 @@
 """``filic eval``: roll out a trained policy through the full dual loop on seeded episodes.
 
-Policy (25 Hz, temporal ensembling) -> EE target -> IK -> impedance at 2 kHz -> plant. Trial i always uses the
+Policy (25 Hz) -> EE target -> IK -> impedance at 2 kHz -> plant. Trial i always uses the
 environment seed ``seed + i`` (hole perturbation), the same for every checkpoint and whatever the number of
 worker processes; the policy is deterministic (z = 0, eval mode, one torch thread per worker).
 Per trial: success, time to insert (s), peak true contact force (N, plant truth). Failed trials are kept as
@@ -8,10 +8,11 @@ frame strips (``OUT/failures/trial_XXX.png``) so a person can see how they faile
 ``--trace 0,3`` also keeps those trials' per-tick state, command and wrench (``OUT/traces/trace_XXX.csv`` and a
 plot of the tip's height, the commanded lead and the estimated vs true force), to see why a policy stalls.
 
-Execution (``--execution``): ``chunk`` (default) runs the policy every tick and executes the first action of its
-newest chunk; ``ensemble`` is ACT's temporal ensembling (weights exp(-0.01 i), i = 0 the oldest of the up to 25
-predictions covering the tick). In this task the ensemble's near-uniform average over half a second of stale
-predictions drags the peg off the hole (measured: ``filic experiment table2`` reports both modes).
+Execution (``--execution``): ``chunk`` (default) runs the policy and executes the first ``--action-steps``
+actions of its chunk open loop (1, the default: the policy runs every tick, a receding horizon); ``ensemble`` is
+ACT's temporal ensembling (weights exp(-0.01 i), i = 0 the oldest of the up to 25 predictions covering the tick).
+In this task the ensemble's near-uniform average over half a second of stale predictions drags the peg off the
+hole (measured: ``filic experiment table2`` reports both modes).
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ class TrialJob:
     keep_frames: bool = True
     trace: bool = False  # keep the per-tick trace (``TRACE_COLUMNS``)
     friction_compensation: float | None = None  # None: as the policy's demonstrations were recorded
+    action_steps: int = 1  # chunk execution: targets executed open loop per forward pass
 
 
 _CACHE: dict[str, Any] = {}
@@ -59,7 +61,7 @@ _CACHE: dict[str, Any] = {}
 def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
                   image_hw: tuple[int, int] | None = None,
                   estimator: str = "inverse_dynamics",
-                  friction_compensation: float | None = None) -> tuple[Any, Any]:
+                  friction_compensation: float | None = None, action_steps: int = 1) -> tuple[Any, Any]:
     """The policy and its environment, cached per worker process. ``image_hw``: render at this size (a
     recording's, for ``filic dagger``) instead of the policy's input size; the policy resizes either way.
     ``friction_compensation``: the inner loop's Coulomb feed-forward (``filic.control.friction_compensation``);
@@ -67,12 +69,12 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
     import torch
 
     torch.set_num_threads(1)
-    key = f"{checkpoint}|{profile}|{backend}|{ensemble}|{image_hw}|{estimator}|{friction_compensation}"
+    key = f"{checkpoint}|{profile}|{backend}|{ensemble}|{image_hw}|{estimator}|{friction_compensation}|{action_steps}"
     if _CACHE.get("key") != key:
         from filic.policy.inference import FilicPolicy
         from filic.sim.env import EnvConfig, PegInHoleEnv
 
-        policy = FilicPolicy.load(checkpoint, backend=backend, ensemble=ensemble)
+        policy = FilicPolicy.load(checkpoint, backend=backend, ensemble=ensemble, action_steps=action_steps)
         height, width = image_hw or policy.config.image_size
         # render as the training data was rendered (checkpoints from before the setting saw point sampling)
         supersample = int(policy.config.extra.get("camera_supersample", 1))
@@ -90,7 +92,7 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
 def run_trial(job: TrialJob) -> dict[str, Any]:
     """One seeded evaluation episode."""
     policy, env = worker_setup(job.checkpoint, job.profile, job.backend, job.ensemble,
-                               friction_compensation=job.friction_compensation)
+                               friction_compensation=job.friction_compensation, action_steps=job.action_steps)
     obs, _ = env.reset(seed=job.seed)
     policy.reset()
     peak = 0.0
@@ -198,9 +200,10 @@ def summarize_trials(per_trial: list[dict[str, Any]]) -> dict[str, Any]:
 def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, seed: int = EVAL_SEED,
              profile: str = "default", backend: str = "auto", max_strips: int = 10,
              execution: str = "chunk", trace_trials: tuple[int, ...] = (),
-             friction_compensation: float | None = None) -> dict[str, Any]:
+             friction_compensation: float | None = None, action_steps: int = 1) -> dict[str, Any]:
     """Run ``trials`` seeded trials (in ``workers`` processes); writes failures (and ``OUT/traces/`` of the
-    trials in ``trace_trials``) and returns the metrics. ``friction_compensation`` None: as recorded."""
+    trials in ``trace_trials``) and returns the metrics. ``friction_compensation`` None: as recorded.
+    ``action_steps``: with ``chunk`` execution, the chunk's targets executed open loop per forward pass."""
     checkpoint = str(checkpoint)
     from filic.policy.inference import FilicPolicy
 
@@ -212,11 +215,16 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
     if execution not in EXECUTION_MODES:
         raise FilicError(f"unknown execution mode {execution!r} (known: {', '.join(EXECUTION_MODES)})")
     ensemble = execution == "ensemble"
+    if ensemble and action_steps != 1:
+        raise FilicError("--action-steps applies to chunk execution; temporal ensembling runs every tick")
+    if not 1 <= action_steps <= loaded.config.chunk_size:
+        raise FilicError(f"--action-steps must be in 1..{loaded.config.chunk_size} (the chunk), got {action_steps}")
     bad = sorted(i for i in trace_trials if not 0 <= i < trials)
     if bad:
         raise FilicError(f"trial {bad[0]} cannot be traced: the trials are 0..{trials - 1}")
     jobs = [TrialJob(checkpoint, i, seed + i, profile, backend, ensemble, trace=i in trace_trials,
-                     friction_compensation=friction_compensation) for i in range(trials)]
+                     friction_compensation=friction_compensation, action_steps=action_steps)
+            for i in range(trials)]
     t0 = time.perf_counter()
     results: list[dict[str, Any]] = []
     if workers <= 1:
@@ -249,6 +257,7 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         "friction_compensation": friction_compensation,
         "workers": workers,
         "execution": execution,
+        "action_steps": action_steps,
         "seconds": time.perf_counter() - t0,
         "per_trial": results,
     }
@@ -267,6 +276,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--execution", default="chunk", choices=EXECUTION_MODES,
                         help="chunk: each tick executes the first action of the newest chunk (receding horizon); "
                              "ensemble: ACT's temporal ensembling over all chunks that cover the tick")
+    parser.add_argument("--action-steps", type=int, default=1, metavar="N",
+                        help="chunk execution: run the policy every N ticks and execute N targets of its chunk "
+                             "open loop (LeRobot's n_action_steps; default 1, every tick)")
     parser.add_argument("--friction-compensation", type=float, default=None, metavar="C",
                         help="inner-loop Coulomb feed-forward, fraction 0..1 of the identified level (default: as "
                              "the policy's demonstrations were recorded)")
@@ -285,7 +297,7 @@ def main(argv: list[str]) -> int:
     out = prepare_out(args.out)
     metrics = evaluate(args.checkpoint, args.trials, out, args.workers, args.seed, args.profile, args.backend,
                        execution=args.execution, trace_trials=trace_trials,
-                       friction_compensation=args.friction_compensation)
+                       friction_compensation=args.friction_compensation, action_steps=args.action_steps)
     write_metrics(out, metrics)
     lo, hi = metrics["ci95"]
     ended = ", ".join(f"{n} {o}" for o, n in metrics["failures"]["counts"].items() if n)

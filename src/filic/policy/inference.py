@@ -91,7 +91,11 @@ class _OnnxRunner:
 
 
 class FilicPolicy:
-    """A loaded policy; ``act`` is one 25 Hz tick. Not thread-safe (it holds the ensembling state)."""
+    """A loaded policy; ``act`` is one 25 Hz tick. Not thread-safe (it holds the ensembling state).
+
+    ``ensemble``: ACT's temporal ensembling of every chunk that covers the tick (a forward pass per tick).
+    Otherwise ``action_steps`` (LeRobot's ``n_action_steps``): each forward pass's chunk gives the next
+    ``action_steps`` ticks' targets, executed open loop; 1 is a receding horizon (a forward pass per tick)."""
 
     def __init__(
         self,
@@ -104,6 +108,7 @@ class FilicPolicy:
         cache_dir: Path | None = None,
         ensemble: bool = True,
         compile: bool = False,
+        action_steps: int = 1,
     ) -> None:
         if backend not in BACKENDS:
             raise FilicError(f"unknown backend {backend!r} (choose from {', '.join(BACKENDS)})")
@@ -126,8 +131,14 @@ class FilicPolicy:
                 model.for_inference(torch.bfloat16, channels_last=dev.type == "cpu")
             self._run = _TorchRunner(model, dev, compile=compile)
         self.compiled = compile and backend == "torch"
+        if not 1 <= action_steps <= self.config.chunk_size:
+            raise FilicError(f"action steps must be in 1..{self.config.chunk_size} (the chunk), got {action_steps}")
+        if ensemble and action_steps != 1:
+            raise FilicError("temporal ensembling runs the policy every tick: action steps must be 1 with it")
         self.ensembler = TemporalEnsembler(self.config.chunk_size, self.config.temporal_ensemble_coeff)
         self.ensemble = ensemble
+        self.action_steps = action_steps
+        self._queue: list[np.ndarray] = []  # the chunk's targets still to execute (action_steps > 1)
         if self.compiled:
             self._compile_now()
 
@@ -178,8 +189,9 @@ class FilicPolicy:
 
     # ---- running ------------------------------------------------------------------------------------------
     def reset(self) -> None:
-        """Start a new episode (clears the temporal ensemble)."""
+        """Start a new episode (clears the temporal ensemble and the open-loop queue)."""
         self.ensembler.reset()
+        self._queue.clear()
 
     def inputs(self, obs: Mapping[str, Any]) -> dict[str, np.ndarray]:
         """Validated batch-1 arrays for the backend: images uint8 (1, n, 3, h, w), state, cue float32 (1, .)."""
@@ -225,9 +237,14 @@ class FilicPolicy:
         return np.asarray(self._run(self.inputs(obs)), dtype=np.float64)
 
     def act(self, obs: Mapping[str, Any]) -> np.ndarray:
-        """One policy tick: the next EE target (A,) after temporal ensembling (if enabled)."""
+        """One policy tick: the next EE target (A,), ensembled, or the next of the chunk's ``action_steps``."""
+        if self._queue:
+            return self._queue.pop(0)
         chunk = self.predict_chunk(obs)
-        return self.ensembler.update(chunk) if self.ensemble else chunk[0]
+        if self.ensemble:
+            return self.ensembler.update(chunk)
+        self._queue = list(chunk[1:self.action_steps])
+        return chunk[0]
 
 
 def auto_backend(device: torch.device | str = "cpu") -> str:
