@@ -32,14 +32,20 @@ def test_table2_with_two_seeds_trains_each_variant_twice_and_pools(tmp_path: Pat
 def test_table2_rejects_zero_seeds(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert cli_main(["experiment", "table2", "--out", str(tmp_path / "x"), "--seeds", "0"]) == 2
     assert "--seeds" in capsys.readouterr().err
+    assert cli_main(["experiment", "table2", "--out", str(tmp_path / "x"), "--action-steps", "26"]) == 2
+    assert "--action-steps must be in 1..25" in capsys.readouterr().err
 
 
 def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
     out = tmp_path / "t2"
     argv = ["experiment", "table2", "--out", str(out), "--demos", "3", "--trials", "1", "--steps", "2",
-            "--workers", "1", "--no-ensemble-eval", "--dagger-episodes", "1", "--image-size", "32x48"]
+            "--workers", "1", "--no-ensemble-eval", "--dagger-episodes", "1", "--image-size", "32x48",
+            "--action-steps", "3"]
     assert cli_main(argv) == 0
     m = json.loads((out / "metrics.json").read_text())
+    assert m["action_steps"] == 3
+    for name in ("pos", "pos_ef_dagger"):  # the trials, before and after DAgger, execute 3 targets per pass
+        assert json.loads((out / "eval" / name / "metrics.json").read_text())["action_steps"] == 3
     for v in ("pos", "pos_jt", "pos_ef"):
         assert m["dagger"]["results"][v]["trials"] == 1
         record = json.loads((out / "dagger" / v / "meta" / "filic_collection.json").read_text())
@@ -49,6 +55,7 @@ def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
     assert set(m["dagger"]["comparisons"]) == {"pos_jt vs pos", "pos_ef vs pos", "pos_ef vs pos_jt"}
     report = (out / "report.md").read_text()
     assert "After one DAgger round" in report and "gain over demonstrations only" in report
+    assert "first 3 actions are executed open loop" in report
     assert cli_main(argv) == 0  # everything reused
     assert len(json.loads((out / "metrics.json").read_text())["invocations"]) == 2
 

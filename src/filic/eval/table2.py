@@ -24,6 +24,7 @@ from filic.data.collection import load_collection, recorded_friction_compensatio
 from filic.errors import FilicError
 from filic.eval.stats import compare_rates
 from filic.outputs import prepare_out, summary, write_json, write_metrics
+from filic.policy.configuration_filic import make_config
 
 VARIANTS = ("pos", "pos_jt", "pos_ef")
 PAPER = {"pos": 68.0, "pos_jt": 80.0, "pos_ef": 90.0}
@@ -70,17 +71,19 @@ def _with_ema(run: Path, metrics: dict[str, Any]) -> dict[str, Any]:
     return metrics
 
 
-def ensure_eval(run: Path, out: Path, trials: int, workers: int, execution: str = "chunk") -> dict[str, Any]:
-    """Evaluate one run on the shared seeded trials (or reuse a finished evaluation)."""
+def ensure_eval(run: Path, out: Path, trials: int, workers: int, execution: str = "chunk",
+                action_steps: int = 1) -> dict[str, Any]:
+    """Evaluate one run on the shared seeded trials (or reuse a finished evaluation of the same execution)."""
     from filic.eval.rollout import evaluate
 
     metrics_path = out / "metrics.json"
     if metrics_path.exists():
         done = json.loads(metrics_path.read_text())
-        if done.get("trials") == trials and done.get("execution", "chunk") == execution:
+        if (done.get("trials") == trials and done.get("execution", "chunk") == execution
+                and done.get("action_steps", 1) == action_steps):
             return done
     prepare_out(out)
-    metrics = evaluate(run, trials, out, workers=workers, execution=execution)
+    metrics = evaluate(run, trials, out, workers=workers, execution=execution, action_steps=action_steps)
     write_metrics(out, metrics)
     return metrics
 
@@ -150,7 +153,8 @@ def _rate_cell(r: dict[str, Any]) -> str:
 def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dict[str, dict[str, float]],
                  header: str, runs: dict[str, dict[str, Any]],
                  ensembled: dict[str, dict[str, Any]] | None = None,
-                 leakage: dict[str, list[float]] | None = None, dagger: dict[str, Any] | None = None) -> Path:
+                 leakage: dict[str, list[float]] | None = None, dagger: dict[str, Any] | None = None,
+                 action_steps: int = 1) -> Path:
     """``report.md``: our table beside the paper's, intervals, tests, training figures."""
     lines = [f"# Table II in simulation\n\n{header}\n",
              "| proprioceptive input | ours: success (95% Wilson CI) | successes | paper | mean time (s) | "
@@ -166,7 +170,7 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
         lines.append(f"| {LABELS[v]} | {_rate_cell(r)} | {counts} | {PAPER[v]:.1f}% | {t} | {f} |")
     if ensembled:
         lines += ["", "### The same checkpoints with ACT's temporal ensembling", "",
-                  "Above, every tick executes the first action of the newest chunk. With temporal ensembling "
+                  f"Above, {_execution_words(action_steps)}. With temporal ensembling "
                   "(exp(-0.01 i) weights, i = 0 the oldest prediction) the executed target is a near-uniform "
                   "average of the last 25 predictions, half a second of stale plans:", "",
                   "| proprioceptive input | success with ensembling (95% CI) | successes | paper |",
@@ -308,7 +312,7 @@ def _leakage_lines(leak: dict[str, list[float]]) -> list[str]:
 
 def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | None, seed: int, workers: int,
                dataset: Path | None, image_size: str, ensemble_too: bool = True, seeds: int = 1,
-               dagger_episodes: int = 0) -> dict[str, Any]:
+               dagger_episodes: int = 0, action_steps: int = 1) -> dict[str, Any]:
     t0 = time.perf_counter()
     previous = _previous_invocations(out / "metrics.json")
     stage_s: dict[str, float] = {}
@@ -329,7 +333,8 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
     results, ensembled = {}, {}
     for v in VARIANTS:
         names = [v + seed_suffix(k) for k in range(seeds)]
-        evals = [timed(f"eval {n}", ensure_eval, out / "runs" / n, out / "eval" / n, trials, workers) for n in names]
+        evals = [timed(f"eval {n}", ensure_eval, out / "runs" / n, out / "eval" / n, trials, workers, "chunk",
+                       action_steps) for n in names]
         results[v] = pool_evaluations(evals)
         if ensemble_too:
             evals = [timed(f"eval {n} (ensembling)", ensure_eval, out / "runs" / n, out / "eval_ensemble" / n,
@@ -349,7 +354,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                 runs[f"{name}_dagger"] = timed(f"train {name}_dagger", ensure_run, out / "dagger" / name,
                                                out / "runs" / f"{name}_dagger", v, preset, steps, seed + k)
                 evals.append(timed(f"eval {name}_dagger", ensure_eval, out / "runs" / f"{name}_dagger",
-                                   out / "eval" / f"{name}_dagger", trials, workers))
+                                   out / "eval" / f"{name}_dagger", trials, workers, "chunk", action_steps))
             dagger["results"][v] = pool_evaluations(evals)
             dagger["rollout_success"][v] = rollout_success
         dagger["comparisons"] = _comparisons(dagger["results"])
@@ -366,21 +371,31 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
               f"{100 * (collection.get('expert_success_rate') or 0):.1f}%{_dart_note(collection)}), preset "
               f"`{preset}`, {trials} seeded trials "
               f"per training (the same trial seeds for every variant), identical seeds and hyperparameters, "
-              f"{seeds} training seed(s) per variant{' (trials pooled over the seeds)' if seeds > 1 else ''}"
+              f"{seeds} training seed(s) per variant{' (trials pooled over the seeds)' if seeds > 1 else ''}; "
+              f"in the trials {_execution_words(action_steps)}"
               f"{f', plus one DAgger round of {dagger_episodes} relabelled rollouts per training' if dagger else ''}. "
               f"Wall time of this invocation: {seconds / 60:.1f} min (minutes per stage: {ran}; stages already "
               f"finished in OUT are reused).{history}")
     _bar_chart(out / "table2.png", results, f"Table II in simulation ({preset} preset, {trials} trials each)",
                dagger["results"] if dagger else None)
-    write_report(out, results, comparisons, header, runs, ensembled, leak, dagger)
+    write_report(out, results, comparisons, header, runs, ensembled, leak, dagger, action_steps)
     metrics: dict[str, Any] = {**results, "demos": collection.get("episodes"), "preset": preset,
                                "comparisons": comparisons, "trials": trials, "seeds": seeds, "seconds": seconds,
                                "invocations": invocations, "cue_leakage_r2": leak,
-                               "paper": PAPER, "execution": "chunk", "with_temporal_ensembling": ensembled,
+                               "paper": PAPER, "execution": "chunk", "action_steps": action_steps,
+                               "with_temporal_ensembling": ensembled,
                                "dagger": dagger}
     write_metrics(out, metrics)
     write_json(out / "runs.json", runs)
     return metrics
+
+
+def _execution_words(action_steps: int) -> str:
+    """How the trials execute the policy's chunks (``filic eval --action-steps``), in words."""
+    if action_steps == 1:
+        return "every tick executes the first action of the newest chunk"
+    return (f"each forward pass's first {action_steps} actions are executed open loop "
+            f"(the policy runs every {action_steps} ticks)")
 
 
 def _dart_note(collection: dict[str, Any]) -> str:
@@ -424,16 +439,23 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--dagger-episodes", type=int, default=0,
                         help="one DAgger round per training with this many relabelled rollouts (0: the paper's "
                              "protocol, demonstrations only)")
+    parser.add_argument("--action-steps", type=int, default=1, metavar="N",
+                        help="the trials execute N targets of each chunk open loop (filic eval --action-steps; "
+                             "default 1, the policy runs every tick)")
     parser.add_argument("--no-ensemble-eval", action="store_true",
                         help="skip the second evaluation with ACT's temporal ensembling")
     args = parser.parse_args(argv)
+    chunk = make_config(args.preset).chunk_size
+    if not 1 <= args.action_steps <= chunk:
+        raise FilicError(f"--action-steps must be in 1..{chunk} (the {args.preset} preset's chunk), "
+                         f"got {args.action_steps}")
     if args.demos < 3 or args.trials < 1 or args.seeds < 1 or args.dagger_episodes < 0:
         raise FilicError("--demos must be at least 3, --trials and --seeds at least 1, --dagger-episodes at least 0")
     image_size = args.image_size or ("240x320" if args.preset == "paper" else "96x128")
     out = prepare_out(args.out)
     m = run_table2(out, args.preset, args.demos, args.trials, args.steps, args.seed, args.workers,
                    Path(args.dataset) if args.dataset else None, image_size, not args.no_ensemble_eval,
-                   args.seeds, args.dagger_episodes)
+                   args.seeds, args.dagger_episodes, args.action_steps)
     after = ""
     if m["dagger"]:
         after = "; after DAgger " + ", ".join(f"{v} {100 * m['dagger']['results'][v]['success_rate']:.0f}%"
