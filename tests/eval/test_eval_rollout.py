@@ -32,6 +32,7 @@ def test_eval_metrics_and_determinism_across_workers(tiny_run, tmp_path):
                      str(workers), "--backend", "torch", *trace]) == 0
         runs[workers] = json.loads((out / "metrics.json").read_text())
     m = runs[1]
+    assert m["execution"] == "chunk" and m["action_steps"] == 5  # the default: 5 targets per forward pass
     for key in ("success_rate", "ci95", "trials", "successes", "mean_time_s", "peak_force_n_median", "failures"):
         assert key in m
     assert m["trials"] == 2 and 0.0 <= m["ci95"][0] <= m["success_rate"] <= m["ci95"][1] <= 1.0
@@ -154,6 +155,10 @@ def test_dagger_appends_relabelled_policy_rollouts_and_resumes(tiny_run, tmp_pat
     assert ds.num_episodes == before.num_episodes + 2
     np.testing.assert_array_equal(ds.episode(before.num_episodes)["action"], rollout["action"])
     assert main(["dataset", "check", str(out)]) == 0
+    assert json.loads((out / "meta" / "filic_collection.json").read_text())["dagger"]["action_steps"] == 5
+    capsys.readouterr()
+    assert main([*args, "3", "--action-steps", "2"]) == 2  # a round's rollouts are all executed alike
+    assert "resume with the same value" in capsys.readouterr().err
     # the result trains like any recording
     assert main(["train", "--dataset", str(out), "--variant", "pos_ef", "--preset", "cpu", "--out",
                  str(tmp_path / "run"), "--steps", "2", "--val-every", "0", "--val-fraction", "0.2", *TINY]) == 0
@@ -191,6 +196,11 @@ def test_a_dagger_rollout_executes_the_policy_as_eval_does(tiny_run):
     from filic.eval.rollout import TrialJob, run_trial
     from filic.teleop.dagger import RolloutJob, run_relabelled_rollout
 
-    trial = run_trial(TrialJob(str(tiny_run), 0, 12_345, "default", "torch", keep_frames=False))
-    rolled = run_relabelled_rollout(RolloutJob(str(tiny_run), 0, 12_345, "default", "torch", (32, 48)))
-    assert rolled["final_tcp_m"] == trial["final_tcp_m"] and len(rolled["frames"]) == trial["steps"]
+    for steps in (1, 5):
+        trial = run_trial(TrialJob(str(tiny_run), 0, 12_345, "default", "torch", keep_frames=False,
+                                   action_steps=steps))
+        rolled = run_relabelled_rollout(RolloutJob(str(tiny_run), 0, 12_345, "default", "torch", (32, 48),
+                                                   action_steps=steps))
+        assert rolled["final_tcp_m"] == trial["final_tcp_m"] and len(rolled["frames"]) == trial["steps"]
+    assert RolloutJob(str(tiny_run), 0, 1, "default", "torch", (32, 48)).action_steps == TrialJob(
+        str(tiny_run), 0, 1, "default", "torch").action_steps

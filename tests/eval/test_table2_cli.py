@@ -50,6 +50,7 @@ def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
         assert m["dagger"]["results"][v]["trials"] == 1
         record = json.loads((out / "dagger" / v / "meta" / "filic_collection.json").read_text())
         assert record["episodes"] == 3 and record["dagger"]["episodes"] == 1
+        assert record["dagger"]["action_steps"] == 3  # the rollouts execute the policy as the trials do
         assert record["dagger"]["checkpoint"] == str(out / "runs" / v)
         assert (out / "runs" / f"{v}_dagger" / "metrics.json").exists()
     assert set(m["dagger"]["comparisons"]) == {"pos_jt vs pos", "pos_ef vs pos", "pos_ef vs pos_jt"}

@@ -8,8 +8,11 @@ frame strips (``OUT/failures/trial_XXX.png``) so a person can see how they faile
 ``--trace 0,3`` also keeps those trials' per-tick state, command and wrench (``OUT/traces/trace_XXX.csv`` and a
 plot of the tip's height, the commanded lead and the estimated vs true force), to see why a policy stalls.
 
-Execution (``--execution``): ``chunk`` (default) runs the policy and executes the first ``--action-steps``
-actions of its chunk open loop (1, the default: the policy runs every tick, a receding horizon); ``ensemble`` is
+Execution (``--execution``): ``chunk`` (default) runs the policy every ``--action-steps`` ticks (default 5) and
+executes the first that many targets of its chunk open loop; 1 is a receding horizon, the policy every tick, and
+there a policy that sees its own motion can stop for good: its first target leads the arm by less than the joint
+friction's deadband, the arm stays, the next observation is the same (measured: a stalled ``pos_ef`` went from
+35/50 with 1 to 50/50 with 3, 5, 10 or 25; docs/experiments.md). ``ensemble`` is
 ACT's temporal ensembling (weights exp(-0.01 i), i = 0 the oldest of the up to 25 predictions covering the tick).
 In this task the ensemble's near-uniform average over half a second of stale predictions drags the peg off the
 hole (measured: ``filic experiment table2`` reports both modes).
@@ -35,6 +38,7 @@ from filic.outputs import prepare_out, progress, summary, write_metrics
 
 EVAL_SEED = 100_000
 EXECUTION_MODES = ("chunk", "ensemble")
+DEFAULT_ACTION_STEPS = 5  # chunk execution: targets executed open loop per forward pass (0.2 s at 25 Hz)
 STRIP_EVERY = 15
 TRACE_COLUMNS = ("t_s", "state_x_m", "state_y_m", "state_z_m", "action_x_m", "action_y_m", "action_z_m",
                  "wrench_est_fx_n", "wrench_est_fy_n", "wrench_est_fz_n", "wrench_true_fx_n", "wrench_true_fy_n",
@@ -52,7 +56,7 @@ class TrialJob:
     keep_frames: bool = True
     trace: bool = False  # keep the per-tick trace (``TRACE_COLUMNS``)
     friction_compensation: float | None = None  # None: as the policy's demonstrations were recorded
-    action_steps: int = 1  # chunk execution: targets executed open loop per forward pass
+    action_steps: int = DEFAULT_ACTION_STEPS  # chunk execution: targets executed open loop per forward pass
 
 
 _CACHE: dict[str, Any] = {}
@@ -200,10 +204,11 @@ def summarize_trials(per_trial: list[dict[str, Any]]) -> dict[str, Any]:
 def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, seed: int = EVAL_SEED,
              profile: str = "default", backend: str = "auto", max_strips: int = 10,
              execution: str = "chunk", trace_trials: tuple[int, ...] = (),
-             friction_compensation: float | None = None, action_steps: int = 1) -> dict[str, Any]:
+             friction_compensation: float | None = None, action_steps: int | None = None) -> dict[str, Any]:
     """Run ``trials`` seeded trials (in ``workers`` processes); writes failures (and ``OUT/traces/`` of the
     trials in ``trace_trials``) and returns the metrics. ``friction_compensation`` None: as recorded.
-    ``action_steps``: with ``chunk`` execution, the chunk's targets executed open loop per forward pass."""
+    ``action_steps``: with ``chunk`` execution, the chunk's targets executed open loop per forward pass (None:
+    ``DEFAULT_ACTION_STEPS``; temporal ensembling takes only 1)."""
     checkpoint = str(checkpoint)
     from filic.policy.inference import FilicPolicy
 
@@ -215,6 +220,8 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
     if execution not in EXECUTION_MODES:
         raise FilicError(f"unknown execution mode {execution!r} (known: {', '.join(EXECUTION_MODES)})")
     ensemble = execution == "ensemble"
+    if action_steps is None:
+        action_steps = 1 if ensemble else DEFAULT_ACTION_STEPS
     if ensemble and action_steps != 1:
         raise FilicError("--action-steps applies to chunk execution; temporal ensembling runs every tick")
     if not 1 <= action_steps <= loaded.config.chunk_size:
@@ -276,9 +283,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--execution", default="chunk", choices=EXECUTION_MODES,
                         help="chunk: each tick executes the first action of the newest chunk (receding horizon); "
                              "ensemble: ACT's temporal ensembling over all chunks that cover the tick")
-    parser.add_argument("--action-steps", type=int, default=1, metavar="N",
+    parser.add_argument("--action-steps", type=int, default=None, metavar="N",
                         help="chunk execution: run the policy every N ticks and execute N targets of its chunk "
-                             "open loop (LeRobot's n_action_steps; default 1, every tick)")
+                             f"open loop (LeRobot's n_action_steps; default {DEFAULT_ACTION_STEPS}; 1: every tick)")
     parser.add_argument("--friction-compensation", type=float, default=None, metavar="C",
                         help="inner-loop Coulomb feed-forward, fraction 0..1 of the identified level (default: as "
                              "the policy's demonstrations were recorded)")

@@ -22,6 +22,7 @@ from typing import Any
 
 from filic.data.collection import load_collection, recorded_friction_compensation
 from filic.errors import FilicError
+from filic.eval.rollout import DEFAULT_ACTION_STEPS
 from filic.eval.stats import compare_rates
 from filic.outputs import prepare_out, summary, write_json, write_metrics
 from filic.policy.configuration_filic import make_config
@@ -72,7 +73,7 @@ def _with_ema(run: Path, metrics: dict[str, Any]) -> dict[str, Any]:
 
 
 def ensure_eval(run: Path, out: Path, trials: int, workers: int, execution: str = "chunk",
-                action_steps: int = 1) -> dict[str, Any]:
+                action_steps: int = DEFAULT_ACTION_STEPS) -> dict[str, Any]:
     """Evaluate one run on the shared seeded trials (or reuse a finished evaluation of the same execution)."""
     from filic.eval.rollout import evaluate
 
@@ -88,11 +89,12 @@ def ensure_eval(run: Path, out: Path, trials: int, workers: int, execution: str 
     return metrics
 
 
-def ensure_dagger(run: Path, demos: Path, root: Path, episodes: int, seed: int, workers: int) -> dict[str, Any]:
+def ensure_dagger(run: Path, demos: Path, root: Path, episodes: int, seed: int, workers: int,
+                  action_steps: int = DEFAULT_ACTION_STEPS) -> dict[str, Any]:
     """One DAgger round's dataset: ``demos`` plus ``episodes`` relabelled rollouts of ``run`` (resumable)."""
     from filic.teleop.dagger import collect_dagger
 
-    return collect_dagger(root, demos, run, episodes, seed, workers)
+    return collect_dagger(root, demos, run, episodes, seed, workers, action_steps=action_steps)
 
 
 def seed_suffix(k: int) -> str:
@@ -154,7 +156,7 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
                  header: str, runs: dict[str, dict[str, Any]],
                  ensembled: dict[str, dict[str, Any]] | None = None,
                  leakage: dict[str, list[float]] | None = None, dagger: dict[str, Any] | None = None,
-                 action_steps: int = 1) -> Path:
+                 action_steps: int = DEFAULT_ACTION_STEPS) -> Path:
     """``report.md``: our table beside the paper's, intervals, tests, training figures."""
     lines = [f"# Table II in simulation\n\n{header}\n",
              "| proprioceptive input | ours: success (95% Wilson CI) | successes | paper | mean time (s) | "
@@ -312,7 +314,7 @@ def _leakage_lines(leak: dict[str, list[float]]) -> list[str]:
 
 def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | None, seed: int, workers: int,
                dataset: Path | None, image_size: str, ensemble_too: bool = True, seeds: int = 1,
-               dagger_episodes: int = 0, action_steps: int = 1) -> dict[str, Any]:
+               dagger_episodes: int = 0, action_steps: int = DEFAULT_ACTION_STEPS) -> dict[str, Any]:
     t0 = time.perf_counter()
     previous = _previous_invocations(out / "metrics.json")
     stage_s: dict[str, float] = {}
@@ -338,7 +340,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
         results[v] = pool_evaluations(evals)
         if ensemble_too:
             evals = [timed(f"eval {n} (ensembling)", ensure_eval, out / "runs" / n, out / "eval_ensemble" / n,
-                           trials, workers, "ensemble") for n in names]
+                           trials, workers, "ensemble", 1) for n in names]
             ensembled[v] = pool_evaluations(evals)
     comparisons = _comparisons(results)
     dagger: dict[str, Any] | None = None
@@ -349,7 +351,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
             for k in range(seeds):
                 name = v + seed_suffix(k)
                 record = timed(f"dagger {name}", ensure_dagger, out / "runs" / name, data_root, out / "dagger" / name,
-                               dagger_episodes, seed + k, workers)
+                               dagger_episodes, seed + k, workers, action_steps)
                 rollout_success.append(record["dagger"]["policy_success_rate"])
                 runs[f"{name}_dagger"] = timed(f"train {name}_dagger", ensure_run, out / "dagger" / name,
                                                out / "runs" / f"{name}_dagger", v, preset, steps, seed + k)
@@ -439,9 +441,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--dagger-episodes", type=int, default=0,
                         help="one DAgger round per training with this many relabelled rollouts (0: the paper's "
                              "protocol, demonstrations only)")
-    parser.add_argument("--action-steps", type=int, default=1, metavar="N",
+    parser.add_argument("--action-steps", type=int, default=DEFAULT_ACTION_STEPS, metavar="N",
                         help="the trials execute N targets of each chunk open loop (filic eval --action-steps; "
-                             "default 1, the policy runs every tick)")
+                             f"default {DEFAULT_ACTION_STEPS}; 1: the policy runs every tick)")
     parser.add_argument("--no-ensemble-eval", action="store_true",
                         help="skip the second evaluation with ACT's temporal ensembling")
     args = parser.parse_args(argv)

@@ -31,6 +31,7 @@ import numpy as np
 
 from filic.data.collection import collection_path, load_collection, recorded_friction_compensation
 from filic.errors import FilicError
+from filic.eval.rollout import DEFAULT_ACTION_STEPS
 from filic.outputs import progress, summary, write_json
 
 DAGGER_SEED = 200_000
@@ -49,6 +50,7 @@ class RolloutJob:
     image_hw: tuple[int, int]
     estimator: str = "inverse_dynamics"
     friction_compensation: float = 0.0
+    action_steps: int = DEFAULT_ACTION_STEPS  # targets of each chunk executed open loop, as `filic eval` does
 
 
 def run_relabelled_rollout(job: RolloutJob) -> dict[str, Any]:
@@ -57,10 +59,9 @@ def run_relabelled_rollout(job: RolloutJob) -> dict[str, Any]:
     from filic.teleop.collect import recorded_frame
     from filic.teleop.expert import ScriptedExpert
 
-    # executed as `filic eval` executes it (the newest chunk's first action, no ensembling), rendered as the
-    # demonstrations were rendered
+    # executed as `filic eval` executes it (chunk execution, no ensembling), rendered as the demonstrations were
     policy, env = worker_setup(job.checkpoint, job.profile, job.backend, False, job.image_hw, job.estimator,
-                               job.friction_compensation)
+                               job.friction_compensation, job.action_steps)
     obs, info = env.reset(seed=job.seed)
     policy.reset()
     expert = ScriptedExpert(env.task, corrective=False, rng=np.random.default_rng(job.seed + 7_919))
@@ -124,15 +125,17 @@ def weights_sha256(checkpoint: Path) -> str:
 
 
 def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed: int, workers: int,
-                   backend: str = "auto") -> dict[str, Any]:
+                   backend: str = "auto", action_steps: int = DEFAULT_ACTION_STEPS) -> dict[str, Any]:
     """Append ``episodes`` relabelled rollouts of ``checkpoint`` to a copy of ``demos`` at ``out`` (resumable).
 
     The rollouts run on the demonstrations' plant profile, estimator and inner loop, rendered as they were
-    rendered."""
+    rendered; the policy executes ``action_steps`` targets of each chunk open loop, as ``filic eval`` does."""
     from filic.policy.inference import FilicPolicy
     from filic.teleop.collect import TASK_TEXT, open_writer, pool_results
 
     policy = FilicPolicy.load(str(checkpoint), backend=backend)  # clear error now, ONNX export cached once
+    if not 1 <= action_steps <= policy.config.chunk_size:
+        raise FilicError(f"--action-steps must be in 1..{policy.config.chunk_size} (the chunk), got {action_steps}")
     if not (out / "meta" / "info.json").is_file():
         if not load_collection(demos).get("attempts"):
             raise FilicError(f"{demos} was not recorded by `filic collect` (no {collection_path(demos).name})")
@@ -154,10 +157,14 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     writer = open_writer(out, image_hw, None)  # FilicError unless it holds `filic collect`'s features
     weights = weights_sha256(checkpoint)
     dagger = record.setdefault("dagger", {"checkpoint": str(checkpoint), "weights_sha256": weights,
-                                          "demos": str(demos), "seed": seed, "rollouts": []})
+                                          "demos": str(demos), "seed": seed, "action_steps": action_steps,
+                                          "rollouts": []})
     if dagger.get("weights_sha256") != weights or int(dagger["seed"]) != seed:
         raise FilicError(f"{out} holds rollouts of {dagger['checkpoint']} (seed {dagger['seed']}), other weights "
                          "or another seed: choose another --out")
+    had = int(dagger.get("action_steps", 1))  # rounds recorded before the setting executed every tick
+    if had != action_steps:
+        raise FilicError(f"{out} holds rollouts executed with --action-steps {had}: resume with the same value")
     dagger["rollouts"] = [r for r in dagger["rollouts"] if r["episode"] < writer.num_episodes]
     dagger["round"] = len(record.get("dagger_previous", [])) + 1
     done, first_seed = len(dagger["rollouts"]), seed + DAGGER_SEED + earlier_rollouts(record)
@@ -165,8 +172,8 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     previous = float(dagger.get("seconds") or 0.0)
     if done < episodes:
         compensation = recorded_friction_compensation(record)
-        jobs = [RolloutJob(str(checkpoint), i, first_seed + i, profile, backend, image_hw, estimator, compensation)
-                for i in range(done, episodes)]
+        jobs = [RolloutJob(str(checkpoint), i, first_seed + i, profile, backend, image_hw, estimator, compensation,
+                           action_steps) for i in range(done, episodes)]
         bar = progress(pool_results(run_relabelled_rollout, jobs, workers), desc="dagger", total=len(jobs))
         try:
             for result in bar:
@@ -209,6 +216,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=max(1, min(2, os.cpu_count() or 1)))
     parser.add_argument("--backend", default="auto", choices=["auto", "torch", "onnx"])
+    parser.add_argument("--action-steps", type=int, default=DEFAULT_ACTION_STEPS, metavar="N",
+                        help="the policy executes N targets of each chunk open loop, as filic eval --action-steps "
+                             f"(default {DEFAULT_ACTION_STEPS})")
     args = parser.parse_args(argv)
     if args.episodes < 1 or args.workers < 1:
         raise FilicError("--episodes and --workers must be at least 1")
@@ -217,7 +227,7 @@ def main(argv: list[str]) -> int:
             raise FilicError(f"{what} not found: {path}")
     out = Path(args.out)
     record = collect_dagger(out, Path(args.demos), Path(args.checkpoint), args.episodes, args.seed, args.workers,
-                            args.backend)
+                            args.backend, args.action_steps)
     d = record["dagger"]
     rate = d.get("policy_success_rate")
     earlier = f" and {earlier_rollouts(record)} earlier rollouts" if record.get("dagger_previous") else ""
