@@ -204,3 +204,28 @@ def test_a_dagger_rollout_executes_the_policy_as_eval_does(tiny_run):
         assert rolled["final_tcp_m"] == trial["final_tcp_m"] and len(rolled["frames"]) == trial["steps"]
     assert RolloutJob(str(tiny_run), 0, 1, "default", "torch", (32, 48)).action_steps == TrialJob(
         str(tiny_run), 0, 1, "default", "torch").action_steps
+
+
+def test_open_loop_chunk_targets_break_the_friction_fixed_point(tiny_run):
+    """Why the default executes 5 targets per forward pass. A stand-in for a policy that sees only the arm: every
+    chunk descends from the present TCP at 0.3 mm per tick. Run every tick (a receding horizon), the arm never
+    gets a lead beyond the first target's 0.3 mm, which the joint friction holds (the breakaway is 0.7-1 mm
+    without the feed-forward, `filic bench control`): the arm stays. With 5 targets per pass the lead grows to
+    1.5 mm before the next pass, and the arm descends (measured: 0.4 mm against 3.4 mm in 2 s)."""
+    import numpy as np
+
+    from filic.policy.inference import FilicPolicy
+    from filic.sim.env import EnvConfig, PegInHoleEnv
+
+    env = PegInHoleEnv(EnvConfig(render=False))
+    ramp = np.array([0.0, 0.0, -0.0003]) * np.arange(1, 26)[:, None]
+    sunk = {}
+    for steps in (1, 5):
+        policy = FilicPolicy.load(tiny_run, backend="torch", ensemble=False, action_steps=steps)
+        policy.predict_chunk = lambda obs: np.asarray(obs["observation.state"][:3]) + ramp  # type: ignore[method-assign]
+        obs, _ = env.reset(seed=3)
+        start = float(obs["observation.state"][2])
+        for _ in range(50):
+            obs, *_ = env.step(policy.act(obs))
+        sunk[steps] = 1000.0 * (start - float(obs["observation.state"][2]))
+    assert sunk[1] < 1.0 and sunk[5] > 2.0 and sunk[5] > 5 * sunk[1], sunk
