@@ -281,7 +281,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--profile", default="default")
     parser.add_argument("--backend", default="auto", choices=["auto", "torch", "onnx"])
     parser.add_argument("--execution", default="chunk", choices=EXECUTION_MODES,
-                        help="chunk: each tick executes the first action of the newest chunk (receding horizon); "
+                        help="chunk: each forward pass's first --action-steps targets are executed open loop; "
                              "ensemble: ACT's temporal ensembling over all chunks that cover the tick")
     parser.add_argument("--action-steps", type=int, default=None, metavar="N",
                         help="chunk execution: run the policy every N ticks and execute N targets of its chunk "
