@@ -16,9 +16,6 @@ from filic.hardware.sim_motor import SimMotorBank, SimMotorParams
 from filic.robots.config import RobotConfig
 
 TIMEOUT_S = 0.05  # reply and enable timeouts on the virtual bus; only a lost reply waits this long
-# entering motor mode: six simulated motors answer one after another from a Python thread, which a loaded 2-core
-# machine once delayed past 50 ms (CI); only a motor that never answers waits this long
-ENABLE_TIMEOUT_S = 0.5
 
 
 @pytest.fixture
@@ -57,7 +54,7 @@ def make_rig(airbot: RobotConfig, channel: str) -> Iterator[Callable[..., Rig]]:
         assert cfg.motors is not None
         bank_options.setdefault("params", SimMotorParams(inertia_kg_m2=0.01))
         bank = SimMotorBank(bank_motors or cfg.motors, channel, **bank_options).start()
-        bus = MotorBus(cfg.motors, channel, "virtual", reply_timeout_s=TIMEOUT_S, enable_timeout_s=ENABLE_TIMEOUT_S)
+        bus = MotorBus(cfg.motors, channel, "virtual", reply_timeout_s=TIMEOUT_S, enable_timeout_s=TIMEOUT_S)
         listener = can.Bus(channel=channel, interface="virtual")
         rig = Rig(bank, bus, HardwareRobot(cfg, bus), listener)
         made.append(rig)

@@ -80,7 +80,7 @@ def test_lost_reply_then_silent_motor(make_rig: MakeRig) -> None:
 def test_motor_that_never_answers_fails_enable_and_rests_the_others(make_rig: MakeRig) -> None:
     rig = make_rig()
     rig.bank.set_silent(3)
-    with pytest.raises(FilicError, match=r"motor id 3\) did not answer enter-motor-mode within 500 ms"):
+    with pytest.raises(FilicError, match=r"motor id 3\) did not answer enter-motor-mode within 50 ms"):
         rig.robot.enable()
     assert not rig.robot.enabled
     kinds = [parse_special(bytes(m.data)) for m in rig.sent()]
