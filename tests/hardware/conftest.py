@@ -15,7 +15,9 @@ from filic.hardware.robot import HardwareRobot
 from filic.hardware.sim_motor import SimMotorBank, SimMotorParams
 from filic.robots.config import RobotConfig
 
-TIMEOUT_S = 0.05  # reply and enable timeouts on the virtual bus; only a lost reply waits this long
+# Reply and enable timeouts on the virtual bus; only a lost reply waits this long. The simulated motors are a
+# Python thread: a full garbage collection there (about 70 ms with torch and mujoco loaded) must not lose a reply.
+TIMEOUT_S = 0.5
 
 
 @pytest.fixture

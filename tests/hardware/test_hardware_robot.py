@@ -80,7 +80,7 @@ def test_lost_reply_then_silent_motor(make_rig: MakeRig) -> None:
 def test_motor_that_never_answers_fails_enable_and_rests_the_others(make_rig: MakeRig) -> None:
     rig = make_rig()
     rig.bank.set_silent(3)
-    with pytest.raises(FilicError, match=r"motor id 3\) did not answer enter-motor-mode within 50 ms"):
+    with pytest.raises(FilicError, match=r"motor id 3\) did not answer enter-motor-mode within 500 ms"):
         rig.robot.enable()
     assert not rig.robot.enabled
     kinds = [parse_special(bytes(m.data)) for m in rig.sent()]
@@ -169,3 +169,40 @@ def test_mismatched_joint_counts(make_rig: MakeRig, airbot: RobotConfig, channel
 def test_read_before_enable_is_a_clear_error(make_rig: MakeRig) -> None:
     with pytest.raises(FilicError, match="call enable\\(\\) first"):
         make_rig().robot.read()
+
+
+def test_enable_survives_renderer_garbage_left_by_earlier_work(make_rig: MakeRig,
+                                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    """Renderers left in reference cycles (an environment held by a traceback, say) must be freed before the
+    simulated motors start, not by a collection on their thread: there a renderer's GL context cannot be made
+    current, and freeing one stalls the replies (0.1 s for a small one, about 0.7 s for a peg-in-hole environment's;
+    a full CI run lost motors 2 to 6 this way).
+    SimMotorBank.start() collects first; the collection forced on the bank's thread then takes about 70 ms."""
+    import gc
+
+    import mujoco
+
+    from filic.hardware import sim_motor
+    from filic.sim.cameras import CameraRig
+
+    model = mujoco.MjModel.from_xml_string("<mujoco><worldbody><camera name='c'/></worldbody></mujoco>")
+    handle = sim_motor.SimMotor.handle
+    collected: list[int] = []
+
+    def handle_collecting_once(self: sim_motor.SimMotor, data: bytes, reply_id: int | None = None) -> bytes:
+        if self.spec.motor_id == 2 and not collected:  # an allocation on the bank's thread starts a collection
+            collected.append(gc.collect())
+        return handle(self, data, reply_id)
+
+    monkeypatch.setattr(sim_motor.SimMotor, "handle", handle_collecting_once)
+    gc.disable()  # no automatic collection on this thread before the rig starts: the garbage waits for the bank
+    try:
+        for _ in range(8):  # about 0.1 s each to free from the wrong thread: past the rig's 0.5 s timeout in all
+            cycle: dict[str, Any] = {"cameras": CameraRig(model, ["c"], 16, 16, supersample=1)}
+            cycle["self"] = cycle
+            del cycle
+        rig = make_rig()
+        rig.robot.enable()
+    finally:
+        gc.enable()
+    assert collected and not rig.robot.stale.any()

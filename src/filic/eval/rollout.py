@@ -78,6 +78,9 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
         from filic.policy.inference import FilicPolicy
         from filic.sim.env import EnvConfig, PegInHoleEnv
 
+        if _CACHE.get("env") is not None:  # close its renderer on this thread; left to the GC it may be freed
+            _CACHE.pop("env").close()     # on another, where its GL context cannot be made current
+
         policy = FilicPolicy.load(checkpoint, backend=backend, ensemble=ensemble, action_steps=action_steps)
         height, width = image_hw or policy.config.image_size
         # render as the training data was rendered (checkpoints from before the setting saw point sampling)

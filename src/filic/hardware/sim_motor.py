@@ -12,6 +12,7 @@ drop the next n replies of a motor, make a motor silent, or have it answer under
 
 from __future__ import annotations
 
+import gc
 import threading
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -134,6 +135,10 @@ class SimMotorBank:
             return m.p, m.v, m.tau
 
     def start(self) -> SimMotorBank:
+        # Free pending cyclic garbage here, not on the bank's thread: a collection there can meet a mujoco
+        # Renderer whose GL context belongs to this thread, and finalising it from the bank fails
+        # (EGL_BAD_ACCESS) after stalling the replies for 0.1-0.7 s, far past a reply timeout.
+        gc.collect()
         self._thread.start()
         return self
 
