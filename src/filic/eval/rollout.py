@@ -62,10 +62,19 @@ class TrialJob:
 _CACHE: dict[str, Any] = {}
 
 
+def resolve_action_steps(ensemble: bool, action_steps: int | None) -> int:
+    """The targets executed open loop per forward pass: None gives 1 with temporal ensembling (it runs every
+    tick), ``DEFAULT_ACTION_STEPS`` with chunk execution. ``FilicPolicy`` checks the value against the chunk."""
+    if action_steps is None:
+        return 1 if ensemble else DEFAULT_ACTION_STEPS
+    return int(action_steps)
+
+
 def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
                   image_hw: tuple[int, int] | None = None,
                   estimator: str = "inverse_dynamics",
-                  friction_compensation: float | None = None, action_steps: int = 1) -> tuple[Any, Any]:
+                  friction_compensation: float | None = None,
+                  action_steps: int | None = None) -> tuple[Any, Any]:
     """The policy and its environment, cached per worker process. ``image_hw``: render at this size (a
     recording's, for ``filic dagger``) instead of the policy's input size; the policy resizes either way.
     ``friction_compensation``: the inner loop's Coulomb feed-forward (``filic.control.friction_compensation``);
@@ -73,6 +82,7 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
     import torch
 
     torch.set_num_threads(1)
+    action_steps = resolve_action_steps(ensemble, action_steps)
     key = f"{checkpoint}|{profile}|{backend}|{ensemble}|{image_hw}|{estimator}|{friction_compensation}|{action_steps}"
     if _CACHE.get("key") != key:
         from filic.policy.inference import FilicPolicy
@@ -215,20 +225,16 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
     checkpoint = str(checkpoint)
     from filic.policy.inference import FilicPolicy
 
-    loaded = FilicPolicy.load(checkpoint, backend=backend)  # clear error now, and the ONNX export cached once
+    if execution not in EXECUTION_MODES:
+        raise FilicError(f"unknown execution mode {execution!r} (known: {', '.join(EXECUTION_MODES)})")
+    ensemble = execution == "ensemble"
+    action_steps = resolve_action_steps(ensemble, action_steps)
+    # clear errors now (a bad checkpoint, action steps outside the chunk), and the ONNX export cached once
+    loaded = FilicPolicy.load(checkpoint, backend=backend, ensemble=ensemble, action_steps=action_steps)
     if friction_compensation is None:
         friction_compensation = recorded_friction_compensation(loaded.config.extra)
     if not 0.0 <= friction_compensation <= 1.0:
         raise FilicError(f"friction compensation must be in 0..1, got {friction_compensation}")
-    if execution not in EXECUTION_MODES:
-        raise FilicError(f"unknown execution mode {execution!r} (known: {', '.join(EXECUTION_MODES)})")
-    ensemble = execution == "ensemble"
-    if action_steps is None:
-        action_steps = 1 if ensemble else DEFAULT_ACTION_STEPS
-    if ensemble and action_steps != 1:
-        raise FilicError("--action-steps applies to chunk execution; temporal ensembling runs every tick")
-    if not 1 <= action_steps <= loaded.config.chunk_size:
-        raise FilicError(f"--action-steps must be in 1..{loaded.config.chunk_size} (the chunk), got {action_steps}")
     bad = sorted(i for i in trace_trials if not 0 <= i < trials)
     if bad:
         raise FilicError(f"trial {bad[0]} cannot be traced: the trials are 0..{trials - 1}")

@@ -133,9 +133,8 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     from filic.policy.inference import FilicPolicy
     from filic.teleop.collect import TASK_TEXT, open_writer, pool_results
 
-    policy = FilicPolicy.load(str(checkpoint), backend=backend)  # clear error now, ONNX export cached once
-    if not 1 <= action_steps <= policy.config.chunk_size:
-        raise FilicError(f"--action-steps must be in 1..{policy.config.chunk_size} (the chunk), got {action_steps}")
+    # clear errors now (a bad checkpoint, action steps outside the chunk), and the ONNX export cached once
+    policy = FilicPolicy.load(str(checkpoint), backend=backend, ensemble=False, action_steps=action_steps)
     if not (out / "meta" / "info.json").is_file():
         if not load_collection(demos).get("attempts"):
             raise FilicError(f"{demos} was not recorded by `filic collect` (no {collection_path(demos).name})")
