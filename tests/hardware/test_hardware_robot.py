@@ -177,7 +177,9 @@ def test_enable_survives_renderer_garbage_left_by_earlier_work(make_rig: MakeRig
     simulated motors start, not by a collection on their thread: there a renderer's GL context cannot be made
     current, and freeing one stalls the replies (0.1 s for a small one, about 0.7 s for a peg-in-hole environment's;
     a full CI run lost motors 2 to 6 this way).
-    SimMotorBank.start() collects first; the collection forced on the bank's thread then takes about 70 ms."""
+    SimMotorBank.start() collects first; the young-generation collection forced on the bank's thread then finds
+    nothing to free. (A full collection there costs 70 ms or more with torch loaded, which is why the rig's
+    timeouts are 0.5 s; forcing one would test the heap's size, not the fix.)"""
     import gc
 
     import mujoco
@@ -191,7 +193,7 @@ def test_enable_survives_renderer_garbage_left_by_earlier_work(make_rig: MakeRig
 
     def handle_collecting_once(self: sim_motor.SimMotor, data: bytes, reply_id: int | None = None) -> bytes:
         if self.spec.motor_id == 2 and not collected:  # an allocation on the bank's thread starts a collection
-            collected.append(gc.collect())
+            collected.append(gc.collect(0))  # of the young objects, where the cycles below wait
         return handle(self, data, reply_id)
 
     monkeypatch.setattr(sim_motor.SimMotor, "handle", handle_collecting_once)
