@@ -81,3 +81,40 @@ def test_report_header_says_when_the_demonstrations_were_recorded_with_dart():
     assert _dart_note({"episodes": 150}) == "" and _dart_note({"command_noise_m": 0.0}) == ""
     assert _dart_note({"friction_compensation": 0.8}) == (
         "; inner loop with 0.8 x the identified Coulomb friction fed forward")
+
+
+def test_table2_refuses_a_recording_made_with_another_protocol(tmp_path: Path,
+                                                               capsys: pytest.CaptureFixture[str]) -> None:
+    """A finished (or partial) recording in OUT is reused only with the DART noise and friction feed-forward asked
+    for: never extended or trained on under another protocol's name."""
+    from filic.data.collection import collection_path
+
+    out = tmp_path / "t2"
+    record = {"attempts": [{"attempt": 0}], "episodes": 150, "command_noise_m": 0.0015, "friction_compensation": 1.0}
+    path = collection_path(out / "dataset")
+    path.parent.mkdir(parents=True)
+    path.write_text(json.dumps(record))
+    assert cli_main(["experiment", "table2", "--out", str(out), "--command-noise-mm", "0"]) == 2
+    assert "recorded with --command-noise-mm 1.5, not 0" in capsys.readouterr().err
+    assert cli_main(["experiment", "table2", "--out", str(out), "--friction-compensation", "0.5"]) == 2
+    assert "recorded with --friction-compensation 1, not 0.5" in capsys.readouterr().err
+    assert cli_main(["experiment", "table2", "--out", str(out), "--friction-compensation", "2"]) == 2
+    assert "--friction-compensation must be between 0 and 1" in capsys.readouterr().err
+
+
+def test_table2_records_with_the_protocol_asked_for(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """No flags: a new recording gets the defaults; flags: ``filic collect`` gets them."""
+    import filic.teleop.collect as collect
+    from filic.eval import table2
+
+    calls: list[list[str]] = []
+    monkeypatch.setattr(collect, "main", lambda argv: calls.append(argv) or 0)
+    table2.ensure_dataset(tmp_path / "a", 3, 0, 1, "32x48")
+    table2.ensure_dataset(tmp_path / "b", 3, 0, 1, "32x48", command_noise_mm=0.7, friction_compensation=0.5)
+
+    def flag(argv: list[str], name: str) -> float:
+        return float(argv[argv.index(name) + 1])
+
+    assert flag(calls[0], "--command-noise-mm") == table2.DEFAULT_COMMAND_NOISE_MM
+    assert flag(calls[0], "--friction-compensation") == table2.DEFAULT_FRICTION_COMPENSATION
+    assert (flag(calls[1], "--command-noise-mm"), flag(calls[1], "--friction-compensation")) == (0.7, 0.5)

@@ -30,17 +30,40 @@ from filic.policy.configuration_filic import make_config
 VARIANTS = ("pos", "pos_jt", "pos_ef")
 PAPER = {"pos": 68.0, "pos_jt": 80.0, "pos_ef": 90.0}
 LABELS = {"pos": "EE position", "pos_jt": "EE position + joint torque", "pos_ef": "EE position + EE force"}
+# The recording protocol of a new table2 / demo recording (``filic collect --command-noise-mm``,
+# ``--friction-compensation``); docs/experiments.md has the measurements behind them.
+DEFAULT_COMMAND_NOISE_MM = 0.0
+DEFAULT_FRICTION_COMPENSATION = 0.0
 
 
-def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_size: str) -> dict[str, Any]:
-    """Collect (or resume collecting) ``episodes`` expert demonstrations into ``root``."""
+def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_size: str,
+                   command_noise_mm: float | None = None, friction_compensation: float | None = None) -> dict[str, Any]:
+    """Collect (or resume collecting) ``episodes`` expert demonstrations into ``root``.
+
+    ``command_noise_mm`` (DART) and ``friction_compensation`` are ``filic collect``'s recording protocol; None
+    takes a recording as it was made and records a new one with ``DEFAULT_COMMAND_NOISE_MM`` and
+    ``DEFAULT_FRICTION_COMPENSATION``. A recording made with other
+    settings than those given is a FilicError, never silently reused or extended."""
     from filic.teleop.collect import main as collect_main
 
     record = load_collection(root)
+    if record.get("attempts"):
+        had_noise = 1000 * float(record.get("command_noise_m") or 0.0)
+        had_fc = recorded_friction_compensation(record)
+        if command_noise_mm is not None and abs(had_noise - command_noise_mm) > 1e-9:
+            raise FilicError(f"{root} was recorded with --command-noise-mm {had_noise:g}, not {command_noise_mm:g}: "
+                             "pass the same or another --out")
+        if friction_compensation is not None and had_fc != friction_compensation:
+            raise FilicError(f"{root} was recorded with --friction-compensation {had_fc:g}, not "
+                             f"{friction_compensation:g}: pass the same or another --out")
+        command_noise_mm, friction_compensation = had_noise, had_fc
+    noise = DEFAULT_COMMAND_NOISE_MM if command_noise_mm is None else command_noise_mm
+    compensation = DEFAULT_FRICTION_COMPENSATION if friction_compensation is None else friction_compensation
     if record.get("episodes", 0) >= episodes:
         return record
     collect_main(["--episodes", str(episodes), "--out", str(root), "--seed", str(seed), "--workers", str(workers),
-                  "--image-size", image_size])
+                  "--image-size", image_size, "--command-noise-mm", f"{noise:g}",
+                  "--friction-compensation", f"{compensation:g}"])
     return load_collection(root)
 
 
@@ -314,7 +337,8 @@ def _leakage_lines(leak: dict[str, list[float]]) -> list[str]:
 
 def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | None, seed: int, workers: int,
                dataset: Path | None, image_size: str, ensemble_too: bool = True, seeds: int = 1,
-               dagger_episodes: int = 0, action_steps: int = DEFAULT_ACTION_STEPS) -> dict[str, Any]:
+               dagger_episodes: int = 0, action_steps: int = DEFAULT_ACTION_STEPS,
+               command_noise_mm: float | None = None, friction_compensation: float | None = None) -> dict[str, Any]:
     t0 = time.perf_counter()
     previous = _previous_invocations(out / "metrics.json")
     stage_s: dict[str, float] = {}
@@ -326,7 +350,8 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
         return value
 
     data_root = dataset if dataset is not None else out / "dataset"
-    collection = timed("collect", ensure_dataset, data_root, demos, seed, workers, image_size)
+    collection = timed("collect", ensure_dataset, data_root, demos, seed, workers, image_size,
+                       command_noise_mm, friction_compensation)
     runs: dict[str, dict[str, Any]] = {}
     for k in range(seeds):
         for v in VARIANTS:
@@ -444,6 +469,13 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--action-steps", type=int, default=DEFAULT_ACTION_STEPS, metavar="N",
                         help="the trials execute N targets of each chunk open loop (filic eval --action-steps; "
                              f"default {DEFAULT_ACTION_STEPS}; 1: the policy runs every tick)")
+    parser.add_argument("--command-noise-mm", type=float, default=None, metavar="MM",
+                        help="DART noise of the recording (filic collect --command-noise-mm; default: a given or "
+                             f"finished recording's own, {DEFAULT_COMMAND_NOISE_MM:g} for a new one)")
+    parser.add_argument("--friction-compensation", type=float, default=None, metavar="C",
+                        help="the inner loop's Coulomb feed-forward while recording (filic collect "
+                             "--friction-compensation; the policies run with the recording's; default: a given or "
+                             f"finished recording's own, {DEFAULT_FRICTION_COMPENSATION:g} for a new one)")
     parser.add_argument("--no-ensemble-eval", action="store_true",
                         help="skip the second evaluation with ACT's temporal ensembling")
     args = parser.parse_args(argv)
@@ -453,11 +485,16 @@ def main(argv: list[str]) -> int:
                          f"got {args.action_steps}")
     if args.demos < 3 or args.trials < 1 or args.seeds < 1 or args.dagger_episodes < 0:
         raise FilicError("--demos must be at least 3, --trials and --seeds at least 1, --dagger-episodes at least 0")
+    if args.command_noise_mm is not None and not 0.0 <= args.command_noise_mm <= 10.0:
+        raise FilicError("--command-noise-mm must be between 0 and 10 mm")
+    if args.friction_compensation is not None and not 0.0 <= args.friction_compensation <= 1.0:
+        raise FilicError("--friction-compensation must be between 0 and 1")
     image_size = args.image_size or ("240x320" if args.preset == "paper" else "96x128")
     out = prepare_out(args.out)
     m = run_table2(out, args.preset, args.demos, args.trials, args.steps, args.seed, args.workers,
                    Path(args.dataset) if args.dataset else None, image_size, not args.no_ensemble_eval,
-                   args.seeds, args.dagger_episodes, args.action_steps)
+                   args.seeds, args.dagger_episodes, args.action_steps, args.command_noise_mm,
+                   args.friction_compensation)
     after = ""
     if m["dagger"]:
         after = "; after DAgger " + ", ".join(f"{v} {100 * m['dagger']['results'][v]['success_rate']:.0f}%"
