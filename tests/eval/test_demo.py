@@ -2,7 +2,10 @@
 
 import json
 
+import pytest
+
 from filic.cli import main
+from filic.eval.table2 import DEFAULT_COMMAND_NOISE_MM, DEFAULT_FRICTION_COMPENSATION, recording_note
 
 
 def test_demo_small(tmp_path):
@@ -10,9 +13,13 @@ def test_demo_small(tmp_path):
     assert main(["demo", "--out", str(out), "--demos", "3", "--steps", "5", "--trials", "1", "--workers", "1"]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["collection"]["episodes"] == 3
+    # recorded with table2's protocol, and the report says which
+    assert metrics["collection"]["command_noise_m"] == pytest.approx(DEFAULT_COMMAND_NOISE_MM / 1000)
+    assert metrics["collection"]["friction_compensation"] == DEFAULT_FRICTION_COMPENSATION
     assert metrics["train"]["steps"] == 5
     assert metrics["eval"]["trials"] == 1
     report = (out / "report.md").read_text()
     for figure in ("static_load/static_load.png", "view/episode_1.png", "run_pos_ef/loss.png"):
         assert figure in report and (out / figure).exists()
     assert "filic experiment table2" in report
+    assert recording_note(metrics["collection"]) in report

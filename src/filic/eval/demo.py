@@ -72,7 +72,8 @@ def main(argv: list[str]) -> int:
     metrics: dict[str, Any] = {
         "static_load": {k: static[k] for k in ("method", "profile", "loads_kg", "mean_error_n", "std_error_n")},
         "collection": {k: collection.get(k) for k in ("episodes", "expert_success_rate", "corrective_episodes",
-                                                      "single_shot_episodes", "seconds")},
+                                                      "single_shot_episodes", "seconds", "command_noise_m",
+                                                      "friction_compensation")},
         "train": {k: run.get(k) for k in ("variant", "preset", "steps", "final_train_loss", "final_val_loss",
                                           "seconds")},
         "eval": {k: ev.get(k) for k in ("success_rate", "ci95", "trials", "successes", "mean_time_s",
@@ -90,6 +91,8 @@ def main(argv: list[str]) -> int:
 
 
 def _report(out: Path, m: dict[str, Any]) -> None:
+    from filic.eval.table2 import recording_note
+
     s, c, tr, ev = m["static_load"], m["collection"], m["train"], m["eval"]
     lines = [
         "# FILIC demo", "",
@@ -101,8 +104,9 @@ def _report(out: Path, m: dict[str, Any]) -> None:
         "", "![static load](static_load/static_load.png)", "",
         "## 2. Demonstrations", "",
         f"{c['episodes']} episodes ({c['corrective_episodes']} with force-guided corrections, "
-        f"{c['single_shot_episodes']} single-shot), expert success {100 * (c['expert_success_rate'] or 0):.1f}%, "
-        f"{c['seconds']:.0f} s. Dataset: `dataset/` (LeRobotDataset v3.0; `filic dataset check dataset`).", "",
+        f"{c['single_shot_episodes']} single-shot), expert success {100 * (c['expert_success_rate'] or 0):.1f}%"
+        f"{recording_note(c)}, {c['seconds']:.0f} s. Dataset: `dataset/` (LeRobotDataset v3.0; "
+        "`filic dataset check dataset`).", "",
         "![episode 1](view/episode_1.png)", "",
         "## 3. Policy training (`pos_ef`, cpu preset)", "",
         f"{tr['steps']} steps, final train loss {tr['final_train_loss']:.4f}, validation loss "

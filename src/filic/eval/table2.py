@@ -395,7 +395,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
             f"{inv['seconds'] / 60:.1f} min" for inv in previous) + "."
     header = (f"{collection.get('episodes')} demonstrations ({collection.get('corrective_episodes')} with "
               f"force-guided corrections, {collection.get('single_shot_episodes')} single-shot; expert success "
-              f"{100 * (collection.get('expert_success_rate') or 0):.1f}%{_dart_note(collection)}), preset "
+              f"{100 * (collection.get('expert_success_rate') or 0):.1f}%{recording_note(collection)}), preset "
               f"`{preset}`, {trials} seeded trials "
               f"per training (the same trial seeds for every variant), identical seeds and hyperparameters, "
               f"{seeds} training seed(s) per variant{' (trials pooled over the seeds)' if seeds > 1 else ''}; "
@@ -425,7 +425,7 @@ def _execution_words(action_steps: int) -> str:
             f"(the policy runs every {action_steps} ticks)")
 
 
-def _dart_note(collection: dict[str, Any]) -> str:
+def recording_note(collection: dict[str, Any]) -> str:
     """How the demonstrations' commands were perturbed (``filic collect --command-noise-mm``) and the inner loop's
     friction feed-forward (``--friction-compensation``), where they differ from the paper's protocol."""
     noise = float(collection.get("command_noise_m") or 0.0)
