@@ -10,6 +10,10 @@ a finished run or a finished evaluation in OUT is reused, so an interrupted expe
 expert relabels N rollouts of the trained policy (``filic dagger``), a new policy is trained on the
 demonstrations plus those rollouts with the same seed and hyperparameters, and evaluated on the same trials.
 The report gives both tables, and the gain of the round with its interval.
+
+The demonstrations are recorded with DART noise on the executed command (1.5 mm) and the inner loop's Coulomb
+friction feed-forward by default, both beyond the paper; ``--command-noise-mm 0 --friction-compensation 0`` is
+the paper's plain protocol, on which the open-loop execution (``--action-steps``) scored far lower here.
 """
 
 from __future__ import annotations
@@ -31,9 +35,11 @@ VARIANTS = ("pos", "pos_jt", "pos_ef")
 PAPER = {"pos": 68.0, "pos_jt": 80.0, "pos_ef": 90.0}
 LABELS = {"pos": "EE position", "pos_jt": "EE position + joint torque", "pos_ef": "EE position + EE force"}
 # The recording protocol of a new table2 / demo recording (``filic collect --command-noise-mm``,
-# ``--friction-compensation``); docs/experiments.md has the measurements behind them.
-DEFAULT_COMMAND_NOISE_MM = 0.0
-DEFAULT_FRICTION_COMPENSATION = 0.0
+# ``--friction-compensation``): DART noise and the inner loop's friction feed-forward, both beyond the paper.
+# With 5 action steps, pos_ef scored 50/50 (seed 1) and 46/50 (seed 0) with them, 10/50 (seed 0) without
+# (docs/experiments.md, the fourteenth and fifteenth sessions); 0 and 0 give the paper's plain protocol.
+DEFAULT_COMMAND_NOISE_MM = 1.5
+DEFAULT_FRICTION_COMPENSATION = 1.0
 
 
 def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_size: str,
