@@ -4,7 +4,7 @@
 2. a few scripted demonstrations with force-guided corrections, recorded as a LeRobotDataset v3.0;
 3. a short ``cpu``-preset training of the ``pos_ef`` policy (estimated wrench fused with vision);
 4. a few evaluation trials through the full dual loop (policy 25 Hz -> IK -> impedance 2 kHz -> plant);
-then ``report.md`` with the figures and what to run next. No downloads, no GPU; about 7 minutes on a 2-core CPU.
+then ``report.md`` with the figures and what to run next. No downloads, no GPU; about 10 minutes on a 2-core CPU.
 """
 
 from __future__ import annotations
@@ -86,7 +86,7 @@ def main(argv: list[str]) -> int:
     lo, hi = ev["ci95"]
     summary(f"demo: done in {seconds / 60:.1f} min; {ev['successes']}/{ev['trials']} insertions "
             f"(95% CI {100 * lo:.0f}-{100 * hi:.0f}%) after {args.steps} training steps -> {out}/report.md\n"
-            f"next: filic experiment table2 --out out/table2   (the paper's ablation, about 1-1.5 h on a 2-core CPU)")
+            f"next: filic experiment table2 --out out/table2   (the paper's ablation, about 1.8 h on a 2-core CPU)")
     return 0
 
 
