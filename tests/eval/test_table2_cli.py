@@ -118,3 +118,22 @@ def test_table2_records_with_the_protocol_asked_for(tmp_path: Path, monkeypatch:
     assert flag(calls[0], "--command-noise-mm") == table2.DEFAULT_COMMAND_NOISE_MM
     assert flag(calls[0], "--friction-compensation") == table2.DEFAULT_FRICTION_COMPENSATION
     assert (flag(calls[1], "--command-noise-mm"), flag(calls[1], "--friction-compensation")) == (0.7, 0.5)
+
+
+def test_table2_uses_a_dataset_filic_did_not_record_as_it_is(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--dataset D`` without FILIC's record (recorded elsewhere): never appended to, whatever ``--demos`` says."""
+    import filic.teleop.collect as collect
+    from filic.data.collection import collection_path
+    from filic.eval import table2
+
+    ds = tmp_path / "elsewhere"
+    assert cli_main(["collect", "--episodes", "1", "--out", str(ds), "--workers", "1", "--image-size", "16x16"]) == 0
+    collection_path(ds).unlink()
+
+    def refuse(argv: list[str]) -> int:
+        raise AssertionError("recorded into a dataset it did not make")
+
+    monkeypatch.setattr(collect, "main", refuse)
+    got = table2.ensure_dataset(ds, 150, 0, 1, "16x16", command_noise_mm=1.5)
+    assert got == {"episodes": 1, "recorded_elsewhere": True}
+    assert table2._recording_words(got) == "a dataset FILIC did not record, used as it is"

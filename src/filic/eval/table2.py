@@ -48,10 +48,18 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
 
     ``command_noise_mm`` (DART) and ``friction_compensation`` are ``filic collect``'s recording protocol; None
     takes a recording as it was made and records a new one with ``DEFAULT_COMMAND_NOISE_MM`` and
-    ``DEFAULT_FRICTION_COMPENSATION``. A recording made with other
-    settings than those given is a FilicError, never silently reused or extended."""
+    ``DEFAULT_FRICTION_COMPENSATION``. A recording made with other settings than those given is a FilicError,
+    never silently reused or extended. A dataset FILIC did not record (episodes, no FILIC record) is used as it
+    is: never appended to."""
+    from filic.data.collection import collection_path
     from filic.teleop.collect import main as collect_main
 
+    if not collection_path(root).exists() and (root / "meta" / "info.json").exists():
+        from filic.data.lerobot import LeRobotDataset
+
+        found = LeRobotDataset.open(root).num_episodes
+        if found > 0:
+            return {"episodes": found, "recorded_elsewhere": True}
     record = load_collection(root)
     if record.get("attempts"):
         had_noise = 1000 * float(record.get("command_noise_m") or 0.0)
@@ -399,9 +407,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
     if previous:
         history = " Earlier invocations on this OUT: " + "; ".join(
             f"{inv['seconds'] / 60:.1f} min" for inv in previous) + "."
-    header = (f"{collection.get('episodes')} demonstrations ({collection.get('corrective_episodes')} with "
-              f"force-guided corrections, {collection.get('single_shot_episodes')} single-shot; expert success "
-              f"{100 * (collection.get('expert_success_rate') or 0):.1f}%{recording_note(collection)}), preset "
+    header = (f"{collection.get('episodes')} demonstrations ({_recording_words(collection)}), preset "
               f"`{preset}`, {trials} seeded trials "
               f"per training (the same trial seeds for every variant), identical seeds and hyperparameters, "
               f"{seeds} training seed(s) per variant{' (trials pooled over the seeds)' if seeds > 1 else ''}; "
@@ -429,6 +435,15 @@ def _execution_words(action_steps: int) -> str:
         return "every tick executes the first action of the newest chunk"
     return (f"each forward pass's first {action_steps} actions are executed open loop "
             f"(the policy runs every {action_steps} ticks)")
+
+
+def _recording_words(collection: dict[str, Any]) -> str:
+    """The report header's words on how the demonstrations were recorded."""
+    if collection.get("recorded_elsewhere"):
+        return "a dataset FILIC did not record, used as it is"
+    return (f"{collection.get('corrective_episodes')} with force-guided corrections, "
+            f"{collection.get('single_shot_episodes')} single-shot; expert success "
+            f"{100 * (collection.get('expert_success_rate') or 0):.1f}%{recording_note(collection)}")
 
 
 def recording_note(collection: dict[str, Any]) -> str:
