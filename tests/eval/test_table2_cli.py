@@ -136,4 +136,4 @@ def test_table2_uses_a_dataset_filic_did_not_record_as_it_is(tmp_path: Path, mon
     monkeypatch.setattr(collect, "main", refuse)
     got = table2.ensure_dataset(ds, 150, 0, 1, "16x16", command_noise_mm=1.5)
     assert got == {"episodes": 1, "recorded_elsewhere": True}
-    assert table2._recording_words(got) == "a dataset FILIC did not record, used as it is"
+    assert table2.recording_words(got) == "a dataset FILIC did not record, used as it is"

@@ -45,6 +45,22 @@ def recorded_friction_compensation(record: dict[str, Any]) -> float:
     return float(record.get("friction_compensation", 0.0))
 
 
+def check_protocol(root: Path, record: dict[str, Any], command_noise_m: float | None,
+                   friction_compensation: float | None) -> None:
+    """FilicError when the recording ``record`` describes (one with attempts) was made with another DART command
+    noise (m) or inner-loop friction feed-forward than given; None does not check that setting."""
+    if not record.get("attempts"):
+        return
+    had_noise = float(record.get("command_noise_m") or 0.0)
+    if command_noise_m is not None and had_noise != command_noise_m:
+        raise FilicError(f"{root} was recorded with --command-noise-mm {1000 * had_noise:g}, not "
+                         f"{1000 * command_noise_m:g}: pass the same to resume or reuse it, or use another folder")
+    had_fc = recorded_friction_compensation(record)
+    if friction_compensation is not None and had_fc != friction_compensation:
+        raise FilicError(f"{root} was recorded with --friction-compensation {had_fc:g}, not {friction_compensation:g}: "
+                         "pass the same to resume or reuse it, or use another folder")
+
+
 def recorded_loop_friction_compensation(root: Path) -> float:
     """The friction feed-forward a FILIC recording at ``root`` was made with (0 for other datasets)."""
     if not collection_path(root).exists():

@@ -91,7 +91,7 @@ def main(argv: list[str]) -> int:
 
 
 def _report(out: Path, m: dict[str, Any]) -> None:
-    from filic.eval.table2 import recording_note
+    from filic.eval.table2 import recording_words
 
     s, c, tr, ev = m["static_load"], m["collection"], m["train"], m["eval"]
     lines = [
@@ -103,10 +103,8 @@ def _report(out: Path, m: dict[str, Any]) -> None:
         *[f"| {a:g} | {b:+.3f} | {e:.3f} |" for a, b, e in zip(s["loads_kg"], s["mean_error_n"], s["std_error_n"])],
         "", "![static load](static_load/static_load.png)", "",
         "## 2. Demonstrations", "",
-        f"{c['episodes']} episodes ({c['corrective_episodes']} with force-guided corrections, "
-        f"{c['single_shot_episodes']} single-shot), expert success {100 * (c['expert_success_rate'] or 0):.1f}%"
-        f"{recording_note(c)}, {c['seconds']:.0f} s. Dataset: `dataset/` (LeRobotDataset v3.0; "
-        "`filic dataset check dataset`).", "",
+        f"{c['episodes']} episodes ({recording_words(c)}), {c['seconds']:.0f} s. Dataset: `dataset/` "
+        "(LeRobotDataset v3.0; `filic dataset check dataset`).", "",
         "![episode 1](view/episode_1.png)", "",
         "## 3. Policy training (`pos_ef`, cpu preset)", "",
         f"{tr['steps']} steps, final train loss {tr['final_train_loss']:.4f}, validation loss "

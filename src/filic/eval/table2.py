@@ -24,7 +24,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-from filic.data.collection import load_collection, recorded_friction_compensation
+from filic.data.collection import (
+    check_protocol,
+    collection_path,
+    load_collection,
+    recorded_friction_compensation,
+)
 from filic.errors import FilicError
 from filic.eval.rollout import DEFAULT_ACTION_STEPS
 from filic.eval.stats import compare_rates
@@ -51,7 +56,6 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
     ``DEFAULT_FRICTION_COMPENSATION``. A recording made with other settings than those given is a FilicError,
     never silently reused or extended. A dataset FILIC did not record (episodes, no FILIC record) is used as it
     is: never appended to."""
-    from filic.data.collection import collection_path
     from filic.teleop.collect import main as collect_main
 
     if not collection_path(root).exists() and (root / "meta" / "info.json").exists():
@@ -61,16 +65,10 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
         if found > 0:
             return {"episodes": found, "recorded_elsewhere": True}
     record = load_collection(root)
-    if record.get("attempts"):
-        had_noise = 1000 * float(record.get("command_noise_m") or 0.0)
-        had_fc = recorded_friction_compensation(record)
-        if command_noise_mm is not None and abs(had_noise - command_noise_mm) > 1e-9:
-            raise FilicError(f"{root} was recorded with --command-noise-mm {had_noise:g}, not {command_noise_mm:g}: "
-                             "pass the same or another --out")
-        if friction_compensation is not None and had_fc != friction_compensation:
-            raise FilicError(f"{root} was recorded with --friction-compensation {had_fc:g}, not "
-                             f"{friction_compensation:g}: pass the same or another --out")
-        command_noise_mm, friction_compensation = had_noise, had_fc
+    check_protocol(root, record, None if command_noise_mm is None else command_noise_mm / 1000, friction_compensation)
+    if record.get("attempts"):  # a resumed recording goes on as it was made
+        command_noise_mm = 1000 * float(record.get("command_noise_m") or 0.0)
+        friction_compensation = recorded_friction_compensation(record)
     noise = DEFAULT_COMMAND_NOISE_MM if command_noise_mm is None else command_noise_mm
     compensation = DEFAULT_FRICTION_COMPENSATION if friction_compensation is None else friction_compensation
     if record.get("episodes", 0) >= episodes:
@@ -407,7 +405,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
     if previous:
         history = " Earlier invocations on this OUT: " + "; ".join(
             f"{inv['seconds'] / 60:.1f} min" for inv in previous) + "."
-    header = (f"{collection.get('episodes')} demonstrations ({_recording_words(collection)}), preset "
+    header = (f"{collection.get('episodes')} demonstrations ({recording_words(collection)}), preset "
               f"`{preset}`, {trials} seeded trials "
               f"per training (the same trial seeds for every variant), identical seeds and hyperparameters, "
               f"{seeds} training seed(s) per variant{' (trials pooled over the seeds)' if seeds > 1 else ''}; "
@@ -437,7 +435,7 @@ def _execution_words(action_steps: int) -> str:
             f"(the policy runs every {action_steps} ticks)")
 
 
-def _recording_words(collection: dict[str, Any]) -> str:
+def recording_words(collection: dict[str, Any]) -> str:
     """The report header's words on how the demonstrations were recorded."""
     if collection.get("recorded_elsewhere"):
         return "a dataset FILIC did not record, used as it is"

@@ -26,9 +26,9 @@ import numpy as np
 
 from filic.data.collection import (
     camera_supersample_of,
+    check_protocol,
     collection_path,
     load_collection,
-    recorded_friction_compensation,
 )
 from filic.errors import FilicError
 from filic.outputs import progress, summary, write_json
@@ -130,13 +130,6 @@ def _check_camera_model(root: Path, record: dict[str, Any], supersample: int) ->
                          f"this version renders with {supersample}: record into a new folder")
 
 
-def _check_loop(root: Path, record: dict[str, Any], friction_compensation: float) -> None:
-    """FilicError when resuming a recording made with another inner-loop friction feed-forward."""
-    had = recorded_friction_compensation(record)
-    if record["attempts"] and had != friction_compensation:
-        raise FilicError(f"{root} was recorded with --friction-compensation {had:g}: pass the same to resume it")
-
-
 def _save_collection(root: Path, record: dict[str, Any], seconds: float) -> None:
     attempts = record["attempts"]
     saved = [a for a in attempts if a["saved"]]
@@ -209,10 +202,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     _check_camera_model(root, record, supersample)
     record["attempts"] = [a for a in record["attempts"] if a["saved"] is False or a["episode"] < writer.num_episodes]
     previous_seconds = float(record.get("seconds") or 0.0)
-    if record["attempts"] and float(record.get("command_noise_m", 0.0)) != command_noise_m:
-        had = 1000 * float(record.get("command_noise_m", 0.0))
-        raise FilicError(f"{root} was recorded with --command-noise-mm {had:g}: pass the same to resume it")
-    _check_loop(root, record, friction_compensation)
+    check_protocol(root, record, command_noise_m, friction_compensation)
     record.update(task="peg_in_hole", seed=seed, profile=profile, estimator=estimator, image_hw=list(image_hw),
                   camera_supersample=supersample, video=writer.video_quality, command_noise_m=command_noise_m,
                   friction_compensation=friction_compensation)
@@ -276,7 +266,7 @@ def collect_teleop(root: Path, episodes: int, device_name: str, image_hw: tuple[
     writer = open_writer(root, image_hw, video)
     record = load_collection(root)
     _check_camera_model(root, record, env.cfg.camera_supersample)
-    _check_loop(root, record, friction_compensation)
+    check_protocol(root, record, None, friction_compensation)
     record["camera_supersample"] = env.cfg.camera_supersample
     record["friction_compensation"] = friction_compensation
     record["video"] = writer.video_quality
