@@ -35,6 +35,10 @@ ROUTES: dict[tuple[str, ...], tuple[str, str]] = {
     ("eval",): ("filic.eval.rollout:main", "roll out a checkpoint through the full dual loop"),
     ("experiment", "table2"): ("filic.eval.table2:main", "paper Table II ablation in simulation"),
     ("experiment", "fig3"): ("filic.eval.fig3:main", "force traces of demonstrations with contact events"),
+    ("experiment", "estimators"): (
+        "filic.eval.estimator_task:main",
+        "every wrench estimator vs plant truth during expert demonstrations",
+    ),
 }
 
 

@@ -98,23 +98,26 @@ def test_eval_renders_the_cameras_as_the_training_data_was_rendered(tiny_run, tm
 
 
 def test_eval_runs_the_inner_loop_as_the_demonstrations_were_recorded(tiny_run, tmp_path):
-    """A checkpoint trained on a recording made with the friction feed-forward is evaluated with it, unless
-    --friction-compensation says otherwise; one without the setting runs the paper's loop."""
+    """A checkpoint trained on a recording made with the friction feed-forward (and another estimator) is evaluated
+    with it, unless --friction-compensation (--estimator) says otherwise; one without the settings runs the
+    paper's loop."""
     import shutil
 
     from filic.eval import rollout
     from filic.policy import checkpoint as ckpt
 
     _, env = rollout.worker_setup(str(tiny_run), "default", "torch", False)
-    assert env.cfg.friction_compensation == 0.0
+    assert env.cfg.friction_compensation == 0.0 and env.cfg.estimator == "inverse_dynamics"
     step = tmp_path / "fc"
     shutil.copytree(ckpt.resolve(tiny_run), step)
     config = json.loads((step / ckpt.CONFIG_FILE).read_text())
-    config["extra"]["friction_compensation"] = 0.8
+    config["extra"].update(friction_compensation=0.8, estimator="momentum_observer")
     (step / ckpt.CONFIG_FILE).write_text(json.dumps(config))
     _, env = rollout.worker_setup(str(step), "default", "torch", False)
     env.reset(seed=0)
     assert env.cfg.friction_compensation == 0.8 and env.loop.friction_ff is not None
+    assert env.loop.estimator.method == "momentum_observer"
+    assert env.cfg.estimator == "momentum_observer"
     _, env = rollout.worker_setup(str(step), "default", "torch", False, friction_compensation=0.0)
     env.reset(seed=0)
     assert env.loop.friction_ff is None
@@ -122,7 +125,11 @@ def test_eval_runs_the_inner_loop_as_the_demonstrations_were_recorded(tiny_run, 
     out = tmp_path / "e"
     assert main(["eval", "--checkpoint", str(step), "--trials", "1", "--out", str(out), "--workers", "1",
                  "--backend", "torch"]) == 0
-    assert json.loads((out / "metrics.json").read_text())["friction_compensation"] == 0.8
+    done = json.loads((out / "metrics.json").read_text())
+    assert done["friction_compensation"] == 0.8 and done["estimator"] == "momentum_observer"
+    assert main(["eval", "--checkpoint", str(step), "--trials", "1", "--out", str(tmp_path / "id"), "--workers", "1",
+                 "--backend", "torch", "--estimator", "inverse_dynamics"]) == 0
+    assert json.loads((tmp_path / "id" / "metrics.json").read_text())["estimator"] == "inverse_dynamics"
     assert main(["eval", "--checkpoint", str(step), "--trials", "1", "--out", str(tmp_path / "bad"),
                  "--friction-compensation", "1.5"]) == 2
 

@@ -81,12 +81,14 @@ def test_report_header_says_when_the_demonstrations_were_recorded_with_dart():
     assert recording_note({"episodes": 150}) == "" and recording_note({"command_noise_m": 0.0}) == ""
     assert recording_note({"friction_compensation": 0.8}) == (
         "; inner loop with 0.8 x the identified Coulomb friction fed forward")
+    assert recording_note({"estimator": "inverse_dynamics"}) == ""
+    assert recording_note({"estimator": "momentum_observer"}) == "; wrench estimator momentum_observer"
 
 
 def test_table2_refuses_a_recording_made_with_another_protocol(tmp_path: Path,
                                                                capsys: pytest.CaptureFixture[str]) -> None:
-    """A finished (or partial) recording in OUT is reused only with the DART noise and friction feed-forward asked
-    for: never extended or trained on under another protocol's name."""
+    """A finished (or partial) recording in OUT is reused only with the DART noise, friction feed-forward and
+    estimator asked for: never extended or trained on under another protocol's name."""
     from filic.data.collection import collection_path
 
     out = tmp_path / "t2"
@@ -100,6 +102,8 @@ def test_table2_refuses_a_recording_made_with_another_protocol(tmp_path: Path,
     assert "recorded with --friction-compensation 1, not 0.5" in capsys.readouterr().err
     assert cli_main(["experiment", "table2", "--out", str(out), "--friction-compensation", "2"]) == 2
     assert "--friction-compensation must be between 0 and 1" in capsys.readouterr().err
+    assert cli_main(["experiment", "table2", "--out", str(out), "--estimator", "momentum_observer"]) == 2
+    assert "recorded with --estimator inverse_dynamics, not momentum_observer" in capsys.readouterr().err
 
 
 def test_table2_records_with_the_protocol_asked_for(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -110,7 +114,8 @@ def test_table2_records_with_the_protocol_asked_for(tmp_path: Path, monkeypatch:
     calls: list[list[str]] = []
     monkeypatch.setattr(collect, "main", lambda argv: calls.append(argv) or 0)
     table2.ensure_dataset(tmp_path / "a", 3, 0, 1, "32x48")
-    table2.ensure_dataset(tmp_path / "b", 3, 0, 1, "32x48", command_noise_mm=0.7, friction_compensation=0.5)
+    table2.ensure_dataset(tmp_path / "b", 3, 0, 1, "32x48", command_noise_mm=0.7, friction_compensation=0.5,
+                          estimator="momentum_observer")
 
     def flag(argv: list[str], name: str) -> float:
         return float(argv[argv.index(name) + 1])
@@ -118,6 +123,7 @@ def test_table2_records_with_the_protocol_asked_for(tmp_path: Path, monkeypatch:
     assert flag(calls[0], "--command-noise-mm") == table2.DEFAULT_COMMAND_NOISE_MM
     assert flag(calls[0], "--friction-compensation") == table2.DEFAULT_FRICTION_COMPENSATION
     assert (flag(calls[1], "--command-noise-mm"), flag(calls[1], "--friction-compensation")) == (0.7, 0.5)
+    assert [argv[argv.index("--estimator") + 1] for argv in calls] == [table2.DEFAULT_ESTIMATOR, "momentum_observer"]
 
 
 def test_table2_uses_a_dataset_filic_did_not_record_as_it_is(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -211,8 +211,9 @@ def test_torchrun_two_processes_gloo(tiny_dataset: Path, tmp_path: Path) -> None
 
 
 def test_training_keeps_the_recordings_simulation_settings(tmp_path: Path) -> None:
-    """A FILIC recording's camera model and inner-loop friction feed-forward go into the checkpoint's config, so
-    that `filic eval` renders and runs the loop as the demonstrations were made; other datasets add nothing."""
+    """A FILIC recording's camera model, inner-loop friction feed-forward and wrench estimator go into the
+    checkpoint's config, so that `filic eval` renders and runs the loop as the demonstrations were made; other
+    datasets add nothing."""
     import shutil
 
     from filic.data.collection import collection_path
@@ -222,10 +223,12 @@ def test_training_keeps_the_recordings_simulation_settings(tmp_path: Path) -> No
     plain = tmp_path / "plain"
     shutil.copytree(root, plain)
     collection_path(root).write_text(json.dumps({"attempts": [{"attempt": 0}], "camera_supersample": 2,
-                                                 "friction_compensation": 0.8}))
+                                                 "friction_compensation": 0.8,
+                                                 "estimator": "momentum_observer"}))
     for ds, run in ((root, tmp_path / "run"), (plain, tmp_path / "run_plain")):
         assert _train(ds, run, "--steps", "2", "--val-every", "2", "--log-every", "1") == 0
     extra = ckpt.load_config(ckpt.resolve(tmp_path / "run")).extra
     assert extra["camera_supersample"] == 2 and extra["friction_compensation"] == 0.8
+    assert extra["estimator"] == "momentum_observer"
     extra = ckpt.load_config(ckpt.resolve(tmp_path / "run_plain")).extra
-    assert "camera_supersample" not in extra and "friction_compensation" not in extra
+    assert not {"camera_supersample", "friction_compensation", "estimator"} & set(extra)

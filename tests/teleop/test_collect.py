@@ -74,3 +74,6 @@ def test_friction_compensation_is_recorded_and_kept_on_resume(tmp_path, capsys):
     assert main([*args[:2], "2", *args[3:]]) == 2
     assert "--friction-compensation 0.8" in capsys.readouterr().err
     assert main([*args[:-1], str(tmp_path / "x"), "--friction-compensation", "1.5"]) == 2
+    capsys.readouterr()
+    assert main([*args[:2], "2", *args[3:], "--friction-compensation", "0.8", "--estimator", "momentum_observer"]) == 2
+    assert "recorded with --estimator inverse_dynamics, not momentum_observer" in capsys.readouterr().err

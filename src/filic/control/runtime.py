@@ -236,6 +236,9 @@ class ControlLoop:
         self._ik_target = np.zeros(3)
         self._ik_seed = zeros.copy()
         self._replan_from_set = False
+        # called after each host tick's work, before the clock advances: ``fn(loop)`` sees that tick's screened
+        # reading (``loop.state``), estimate and command (analysis, logging; keep it fast on hardware)
+        self.tick_listeners: list[Callable[[ControlLoop], None]] = []
 
     # -- time ------------------------------------------------------------------------------------------
     @property
@@ -401,6 +404,8 @@ class ControlLoop:
             self._emergency_stop()
             raise
         self.host_ns.append(time.perf_counter_ns() - t0)
+        for listener in self.tick_listeners:
+            listener(self)
         self._advance()
         self.tick += 1
 

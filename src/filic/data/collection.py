@@ -45,10 +45,16 @@ def recorded_friction_compensation(record: dict[str, Any]) -> float:
     return float(record.get("friction_compensation", 0.0))
 
 
+def recorded_estimator(record: dict[str, Any]) -> str:
+    """The wrench estimator (``filic.estimation.estimators.METHODS``) whose estimate a recording, or a policy
+    config's ``extra`` copied from one, holds; ``inverse_dynamics`` for those from before the setting."""
+    return str(record.get("estimator", "inverse_dynamics"))
+
+
 def check_protocol(root: Path, record: dict[str, Any], command_noise_m: float | None,
-                   friction_compensation: float | None) -> None:
+                   friction_compensation: float | None, estimator: str | None = None) -> None:
     """FilicError when the recording ``record`` describes (one with attempts) was made with another DART command
-    noise (m) or inner-loop friction feed-forward than given; None does not check that setting."""
+    noise (m), inner-loop friction feed-forward or wrench estimator than given; None does not check that setting."""
     if not record.get("attempts"):
         return
     had_noise = float(record.get("command_noise_m") or 0.0)
@@ -59,6 +65,10 @@ def check_protocol(root: Path, record: dict[str, Any], command_noise_m: float | 
     if friction_compensation is not None and had_fc != friction_compensation:
         raise FilicError(f"{root} was recorded with --friction-compensation {had_fc:g}, not {friction_compensation:g}: "
                          "pass the same to resume or reuse it, or use another folder")
+    had_estimator = recorded_estimator(record)
+    if estimator is not None and had_estimator != estimator:
+        raise FilicError(f"{root} was recorded with --estimator {had_estimator}, not {estimator}: "
+                         "pass the same to resume or reuse it, or use another folder")
 
 
 def recorded_loop_friction_compensation(root: Path) -> float:
@@ -66,6 +76,13 @@ def recorded_loop_friction_compensation(root: Path) -> float:
     if not collection_path(root).exists():
         return 0.0
     return recorded_friction_compensation(load_collection(root))
+
+
+def recorded_loop_estimator(root: Path) -> str | None:
+    """The wrench estimator a FILIC recording at ``root`` was made with (None for other datasets)."""
+    if not collection_path(root).exists():
+        return None
+    return recorded_estimator(load_collection(root))
 
 
 def recorded_camera_supersample(root: Path) -> int | None:

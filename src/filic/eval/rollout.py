@@ -30,8 +30,9 @@ from typing import Any
 
 import numpy as np
 
-from filic.data.collection import recorded_friction_compensation
+from filic.data.collection import recorded_estimator, recorded_friction_compensation
 from filic.errors import FilicError
+from filic.estimation.estimators import METHODS
 from filic.eval.failures import failure_summary
 from filic.eval.stats import wilson_interval
 from filic.outputs import prepare_out, progress, summary, write_metrics
@@ -57,6 +58,7 @@ class TrialJob:
     trace: bool = False  # keep the per-tick trace (``TRACE_COLUMNS``)
     friction_compensation: float | None = None  # None: as the policy's demonstrations were recorded
     action_steps: int = DEFAULT_ACTION_STEPS  # chunk execution: targets executed open loop per forward pass
+    estimator: str | None = None  # None: the wrench estimator the policy's demonstrations were recorded with
 
 
 _CACHE: dict[str, Any] = {}
@@ -72,13 +74,14 @@ def resolve_action_steps(ensemble: bool, action_steps: int | None) -> int:
 
 def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
                   image_hw: tuple[int, int] | None = None,
-                  estimator: str = "inverse_dynamics",
+                  estimator: str | None = None,
                   friction_compensation: float | None = None,
                   action_steps: int | None = None) -> tuple[Any, Any]:
     """The policy and its environment, cached per worker process. ``image_hw``: render at this size (a
     recording's, for ``filic dagger``) instead of the policy's input size; the policy resizes either way.
     ``friction_compensation``: the inner loop's Coulomb feed-forward (``filic.control.friction_compensation``);
-    None runs it as the policy's demonstrations were recorded."""
+    None runs it as the policy's demonstrations were recorded; so does ``estimator`` None (the wrench estimator,
+    ``filic.estimation.estimators.METHODS``)."""
     import torch
 
     torch.set_num_threads(1)
@@ -97,7 +100,8 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
         supersample = int(policy.config.extra.get("camera_supersample", 1))
         compensation = (recorded_friction_compensation(policy.config.extra) if friction_compensation is None
                         else friction_compensation)
-        env = PegInHoleEnv(EnvConfig(profile=profile, estimator=estimator, image_hw=(int(height), int(width)),
+        method = recorded_estimator(policy.config.extra) if estimator is None else estimator
+        env = PegInHoleEnv(EnvConfig(profile=profile, estimator=method, image_hw=(int(height), int(width)),
                                      camera_supersample=supersample, friction_compensation=compensation))
         first, _ = env.reset(seed=0)
         policy.check_features({k: {"shape": list(np.shape(v))} for k, v in first.items()},
@@ -109,7 +113,8 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
 def run_trial(job: TrialJob) -> dict[str, Any]:
     """One seeded evaluation episode."""
     policy, env = worker_setup(job.checkpoint, job.profile, job.backend, job.ensemble,
-                               friction_compensation=job.friction_compensation, action_steps=job.action_steps)
+                               estimator=job.estimator, friction_compensation=job.friction_compensation,
+                               action_steps=job.action_steps)
     obs, _ = env.reset(seed=job.seed)
     policy.reset()
     peak = 0.0
@@ -217,9 +222,11 @@ def summarize_trials(per_trial: list[dict[str, Any]]) -> dict[str, Any]:
 def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, seed: int = EVAL_SEED,
              profile: str = "default", backend: str = "auto", max_strips: int = 10,
              execution: str = "chunk", trace_trials: tuple[int, ...] = (),
-             friction_compensation: float | None = None, action_steps: int | None = None) -> dict[str, Any]:
+             friction_compensation: float | None = None, action_steps: int | None = None,
+             estimator: str | None = None) -> dict[str, Any]:
     """Run ``trials`` seeded trials (in ``workers`` processes); writes failures (and ``OUT/traces/`` of the
-    trials in ``trace_trials``) and returns the metrics. ``friction_compensation`` None: as recorded.
+    trials in ``trace_trials``) and returns the metrics. ``friction_compensation``, ``estimator`` None: as
+    recorded.
     ``action_steps``: with ``chunk`` execution, the chunk's targets executed open loop per forward pass (None:
     ``DEFAULT_ACTION_STEPS``; temporal ensembling takes only 1)."""
     checkpoint = str(checkpoint)
@@ -235,11 +242,15 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         friction_compensation = recorded_friction_compensation(loaded.config.extra)
     if not 0.0 <= friction_compensation <= 1.0:
         raise FilicError(f"friction compensation must be in 0..1, got {friction_compensation}")
+    if estimator is None:
+        estimator = recorded_estimator(loaded.config.extra)
+    if estimator not in METHODS:
+        raise FilicError(f"unknown estimator {estimator!r} (known: {', '.join(METHODS)})")
     bad = sorted(i for i in trace_trials if not 0 <= i < trials)
     if bad:
         raise FilicError(f"trial {bad[0]} cannot be traced: the trials are 0..{trials - 1}")
     jobs = [TrialJob(checkpoint, i, seed + i, profile, backend, ensemble, trace=i in trace_trials,
-                     friction_compensation=friction_compensation, action_steps=action_steps)
+                     friction_compensation=friction_compensation, action_steps=action_steps, estimator=estimator)
             for i in range(trials)]
     t0 = time.perf_counter()
     results: list[dict[str, Any]] = []
@@ -271,6 +282,7 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         "seed": seed,
         "profile": profile,
         "friction_compensation": friction_compensation,
+        "estimator": estimator,
         "workers": workers,
         "execution": execution,
         "action_steps": action_steps,
@@ -298,6 +310,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--friction-compensation", type=float, default=None, metavar="C",
                         help="inner-loop Coulomb feed-forward, fraction 0..1 of the identified level (default: as "
                              "the policy's demonstrations were recorded)")
+    parser.add_argument("--estimator", default=None, choices=METHODS,
+                        help="the wrench estimator of the loop (default: the one the policy's demonstrations were "
+                             "recorded with)")
     parser.add_argument("--trace", default="", metavar="TRIALS",
                         help="comma-separated trial numbers (e.g. 0,3) whose per-tick state, command and wrench "
                              "go to OUT/traces/trace_XXX.csv and .png")
@@ -313,7 +328,8 @@ def main(argv: list[str]) -> int:
     out = prepare_out(args.out)
     metrics = evaluate(args.checkpoint, args.trials, out, args.workers, args.seed, args.profile, args.backend,
                        execution=args.execution, trace_trials=trace_trials,
-                       friction_compensation=args.friction_compensation, action_steps=args.action_steps)
+                       friction_compensation=args.friction_compensation, action_steps=args.action_steps,
+                       estimator=args.estimator)
     write_metrics(out, metrics)
     lo, hi = metrics["ci95"]
     ended = ", ".join(f"{n} {o}" for o, n in metrics["failures"]["counts"].items() if n)

@@ -28,9 +28,11 @@ from filic.data.collection import (
     check_protocol,
     collection_path,
     load_collection,
+    recorded_estimator,
     recorded_friction_compensation,
 )
 from filic.errors import FilicError
+from filic.estimation.estimators import METHODS
 from filic.eval.rollout import DEFAULT_ACTION_STEPS
 from filic.eval.stats import compare_rates
 from filic.outputs import prepare_out, summary, write_json, write_metrics
@@ -45,17 +47,19 @@ LABELS = {"pos": "EE position", "pos_jt": "EE position + joint torque", "pos_ef"
 # (docs/experiments.md, the fourteenth and fifteenth sessions); 0 and 0 give the paper's plain protocol.
 DEFAULT_COMMAND_NOISE_MM = 1.5
 DEFAULT_FRICTION_COMPENSATION = 1.0
+DEFAULT_ESTIMATOR = "inverse_dynamics"
 
 
 def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_size: str,
-                   command_noise_mm: float | None = None, friction_compensation: float | None = None) -> dict[str, Any]:
+                   command_noise_mm: float | None = None, friction_compensation: float | None = None,
+                   estimator: str | None = None) -> dict[str, Any]:
     """Collect (or resume collecting) ``episodes`` expert demonstrations into ``root``.
 
-    ``command_noise_mm`` (DART) and ``friction_compensation`` are ``filic collect``'s recording protocol; None
-    takes a recording as it was made and records a new one with ``DEFAULT_COMMAND_NOISE_MM`` and
-    ``DEFAULT_FRICTION_COMPENSATION``. A recording made with other settings than those given is a FilicError,
-    never silently reused or extended. A dataset FILIC did not record (episodes, no FILIC record) is used as it
-    is: never appended to."""
+    ``command_noise_mm`` (DART), ``friction_compensation`` and ``estimator`` are ``filic collect``'s recording
+    protocol; None takes a recording as it was made and records a new one with ``DEFAULT_COMMAND_NOISE_MM``,
+    ``DEFAULT_FRICTION_COMPENSATION`` and ``DEFAULT_ESTIMATOR``. A recording made with other settings than those
+    given is a FilicError, never silently reused or extended. A dataset FILIC did not record (episodes, no FILIC
+    record) is used as it is: never appended to."""
     from filic.teleop.collect import main as collect_main
 
     if not collection_path(root).exists() and (root / "meta" / "info.json").exists():
@@ -65,17 +69,19 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
         if found > 0:
             return {"episodes": found, "recorded_elsewhere": True}
     record = load_collection(root)
-    check_protocol(root, record, None if command_noise_mm is None else command_noise_mm / 1000, friction_compensation)
+    check_protocol(root, record, None if command_noise_mm is None else command_noise_mm / 1000, friction_compensation,
+                   estimator)
     if record.get("attempts"):  # a resumed recording goes on as it was made
         command_noise_mm = 1000 * float(record.get("command_noise_m") or 0.0)
         friction_compensation = recorded_friction_compensation(record)
+        estimator = recorded_estimator(record)
     noise = DEFAULT_COMMAND_NOISE_MM if command_noise_mm is None else command_noise_mm
     compensation = DEFAULT_FRICTION_COMPENSATION if friction_compensation is None else friction_compensation
     if record.get("episodes", 0) >= episodes:
         return record
     collect_main(["--episodes", str(episodes), "--out", str(root), "--seed", str(seed), "--workers", str(workers),
                   "--image-size", image_size, "--command-noise-mm", f"{noise:g}",
-                  "--friction-compensation", f"{compensation:g}"])
+                  "--friction-compensation", f"{compensation:g}", "--estimator", estimator or DEFAULT_ESTIMATOR])
     return load_collection(root)
 
 
@@ -350,7 +356,8 @@ def _leakage_lines(leak: dict[str, list[float]]) -> list[str]:
 def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | None, seed: int, workers: int,
                dataset: Path | None, image_size: str, ensemble_too: bool = True, seeds: int = 1,
                dagger_episodes: int = 0, action_steps: int = DEFAULT_ACTION_STEPS,
-               command_noise_mm: float | None = None, friction_compensation: float | None = None) -> dict[str, Any]:
+               command_noise_mm: float | None = None, friction_compensation: float | None = None,
+               estimator: str | None = None) -> dict[str, Any]:
     t0 = time.perf_counter()
     previous = _previous_invocations(out / "metrics.json")
     stage_s: dict[str, float] = {}
@@ -363,7 +370,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
 
     data_root = dataset if dataset is not None else out / "dataset"
     collection = timed("collect", ensure_dataset, data_root, demos, seed, workers, image_size,
-                       command_noise_mm, friction_compensation)
+                       command_noise_mm, friction_compensation, estimator)
     runs: dict[str, dict[str, Any]] = {}
     for k in range(seeds):
         for v in VARIANTS:
@@ -446,12 +453,15 @@ def recording_words(collection: dict[str, Any]) -> str:
 
 def recording_note(collection: dict[str, Any]) -> str:
     """How the demonstrations' commands were perturbed (``filic collect --command-noise-mm``) and the inner loop's
-    friction feed-forward (``--friction-compensation``), where they differ from the paper's protocol."""
+    friction feed-forward (``--friction-compensation``) and the wrench estimator (``--estimator``), where they differ
+    from the paper's protocol."""
     noise = float(collection.get("command_noise_m") or 0.0)
     note = f"; DART: executed with {1000 * noise:g} mm command noise" if noise else ""
     compensation = recorded_friction_compensation(collection)
     if compensation:
         note += f"; inner loop with {compensation:g} x the identified Coulomb friction fed forward"
+    if recorded_estimator(collection) != "inverse_dynamics":  # the paper's eq. 6
+        note += f"; wrench estimator {recorded_estimator(collection)}"
     return note
 
 
@@ -495,6 +505,10 @@ def main(argv: list[str]) -> int:
                         help="the inner loop's Coulomb feed-forward while recording (filic collect "
                              "--friction-compensation; the policies run with the recording's; default: a given or "
                              f"finished recording's own, {DEFAULT_FRICTION_COMPENSATION:g} for a new one)")
+    parser.add_argument("--estimator", default=None, choices=METHODS,
+                        help="the wrench estimator behind the recorded and the policies' observation.wrench (filic "
+                             "collect --estimator; default: a given or finished recording's own, "
+                             f"{DEFAULT_ESTIMATOR} for a new one)")
     parser.add_argument("--no-ensemble-eval", action="store_true",
                         help="skip the second evaluation with ACT's temporal ensembling")
     args = parser.parse_args(argv)
@@ -513,7 +527,7 @@ def main(argv: list[str]) -> int:
     m = run_table2(out, args.preset, args.demos, args.trials, args.steps, args.seed, args.workers,
                    Path(args.dataset) if args.dataset else None, image_size, not args.no_ensemble_eval,
                    args.seeds, args.dagger_episodes, args.action_steps, args.command_noise_mm,
-                   args.friction_compensation)
+                   args.friction_compensation, args.estimator)
     after = ""
     if m["dagger"]:
         after = "; after DAgger " + ", ".join(f"{v} {100 * m['dagger']['results'][v]['success_rate']:.0f}%"

@@ -26,7 +26,11 @@ import torch
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
 
-from filic.data.collection import recorded_camera_supersample, recorded_loop_friction_compensation
+from filic.data.collection import (
+    recorded_camera_supersample,
+    recorded_loop_estimator,
+    recorded_loop_friction_compensation,
+)
 from filic.data.lerobot import LeRobotDataset
 from filic.errors import FilicError
 from filic.outputs import prepare_out, progress, summary, write_metrics
@@ -257,6 +261,9 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
         compensation = recorded_loop_friction_compensation(ds.root)
         if compensation:  # the inner loop's friction feed-forward, so that `filic eval` runs the loop the same way
             cfg = dataclasses.replace(cfg, extra={**cfg.extra, "friction_compensation": compensation})
+        estimator = recorded_loop_estimator(ds.root)
+        if estimator is not None:  # the wrench estimator behind observation.wrench, for `filic eval` to run the same
+            cfg = dataclasses.replace(cfg, extra={**cfg.extra, "estimator": estimator})
         seed = args.seed
         torch.manual_seed(seed)
         model = FilicModel(cfg)

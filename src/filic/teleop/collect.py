@@ -202,7 +202,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     _check_camera_model(root, record, supersample)
     record["attempts"] = [a for a in record["attempts"] if a["saved"] is False or a["episode"] < writer.num_episodes]
     previous_seconds = float(record.get("seconds") or 0.0)
-    check_protocol(root, record, command_noise_m, friction_compensation)
+    check_protocol(root, record, command_noise_m, friction_compensation, estimator)
     record.update(task="peg_in_hole", seed=seed, profile=profile, estimator=estimator, image_hw=list(image_hw),
                   camera_supersample=supersample, video=writer.video_quality, command_noise_m=command_noise_m,
                   friction_compensation=friction_compensation)
@@ -266,8 +266,9 @@ def collect_teleop(root: Path, episodes: int, device_name: str, image_hw: tuple[
     writer = open_writer(root, image_hw, video)
     record = load_collection(root)
     _check_camera_model(root, record, env.cfg.camera_supersample)
-    check_protocol(root, record, None, friction_compensation)
+    check_protocol(root, record, None, friction_compensation, estimator)
     record["camera_supersample"] = env.cfg.camera_supersample
+    record["estimator"] = estimator
     record["friction_compensation"] = friction_compensation
     record["video"] = writer.video_quality
     t0 = time.perf_counter()
