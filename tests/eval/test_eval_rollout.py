@@ -134,6 +134,22 @@ def test_eval_runs_the_inner_loop_as_the_demonstrations_were_recorded(tiny_run, 
                  "--friction-compensation", "1.5"]) == 2
 
 
+def test_dagger_refuses_a_policy_trained_on_another_estimate(tiny_run, tmp_path, capsys):
+    """The rollouts run with the demonstrations' estimator: a policy trained on another one's wrench is refused."""
+    import shutil
+
+    from filic.policy import checkpoint as ckpt
+
+    step = tmp_path / "mo"
+    shutil.copytree(ckpt.resolve(tiny_run), step)
+    config = json.loads((step / ckpt.CONFIG_FILE).read_text())
+    config["extra"]["estimator"] = "momentum_observer"
+    (step / ckpt.CONFIG_FILE).write_text(json.dumps(config))
+    assert main(["dagger", "--checkpoint", str(step), "--demos", str(tiny_run.parent / "ds"), "--out",
+                 str(tmp_path / "d"), "--episodes", "1", "--workers", "1", "--backend", "torch"]) == 2
+    assert "trained on the momentum_observer estimate" in capsys.readouterr().err
+
+
 def test_dagger_appends_relabelled_policy_rollouts_and_resumes(tiny_run, tmp_path, capsys):
     """`filic dagger`: the policy drives, the expert labels; the demonstrations stay as they were."""
     import numpy as np

@@ -29,7 +29,12 @@ from typing import Any
 
 import numpy as np
 
-from filic.data.collection import collection_path, load_collection, recorded_friction_compensation
+from filic.data.collection import (
+    collection_path,
+    load_collection,
+    recorded_estimator,
+    recorded_friction_compensation,
+)
 from filic.errors import FilicError
 from filic.eval.rollout import DEFAULT_ACTION_STEPS
 from filic.outputs import progress, summary, write_json
@@ -146,13 +151,16 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     record = load_collection(out)
     if not record.get("attempts"):
         raise FilicError(f"{out} was not recorded by `filic collect` (no {collection_path(out).name})")
-    profile, estimator = str(record.get("profile", "default")), str(record.get("estimator", "inverse_dynamics"))
+    profile, estimator = str(record.get("profile", "default")), recorded_estimator(record)
     height, width = (int(x) for x in record["image_hw"])
     image_hw = (height, width)
     supersample = int(policy.config.extra.get("camera_supersample", 1))
     if supersample != int(record.get("camera_supersample", 1)):
         raise FilicError(f"the checkpoint was trained on frames rendered with camera supersample {supersample}, "
                          f"{demos} with {record.get('camera_supersample', 1)}")
+    if recorded_estimator(policy.config.extra) != estimator:
+        raise FilicError(f"the checkpoint was trained on the {recorded_estimator(policy.config.extra)} estimate, "
+                         f"{demos} was recorded with {estimator}")
     writer = open_writer(out, image_hw, None)  # FilicError unless it holds `filic collect`'s features
     weights = weights_sha256(checkpoint)
     dagger = record.setdefault("dagger", {"checkpoint": str(checkpoint), "weights_sha256": weights,
