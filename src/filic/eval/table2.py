@@ -48,8 +48,8 @@ LABELS = {"pos": "EE position", "pos_jt": "EE position + joint torque", "pos_ef"
 DEFAULT_COMMAND_NOISE_MM = 1.5
 DEFAULT_FRICTION_COMPENSATION = 1.0
 # The paper's eq. 6. The momentum observer reads far less force in free air under DART (filic experiment
-# estimators), yet pos_ef trained on it scored 32/50 and 48/50 against 46/50 and 50/50 (docs/experiments.md,
-# sixteenth session): the quasi-static estimate also carries the command's lead, a motion cue the policy uses.
+# estimators), yet its recording trained weaker policies: pos_ef 32/50 and 48/50 against 46/50 and 50/50,
+# pos_jt 21/50 against 49/50 (docs/experiments.md, sixteenth session; the expert's touch cue changes with it).
 DEFAULT_ESTIMATOR = "inverse_dynamics"
 
 
