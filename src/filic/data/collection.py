@@ -51,6 +51,15 @@ def recorded_estimator(record: dict[str, Any]) -> str:
     return str(record.get("estimator", "inverse_dynamics"))
 
 
+def check_protocol_flags(command_noise_mm: float | None, friction_compensation: float | None) -> None:
+    """FilicError on a ``--command-noise-mm`` outside 0..10 mm or a ``--friction-compensation`` outside 0..1, the
+    recording-protocol flags of ``filic collect`` and the experiments that record (None: not given)."""
+    if command_noise_mm is not None and not 0.0 <= command_noise_mm <= 10.0:
+        raise FilicError("--command-noise-mm must be between 0 and 10 mm")
+    if friction_compensation is not None and not 0.0 <= friction_compensation <= 1.0:
+        raise FilicError("--friction-compensation must be between 0 and 1")
+
+
 def check_protocol(root: Path, record: dict[str, Any], command_noise_m: float | None,
                    friction_compensation: float | None, estimator: str | None = None) -> None:
     """FilicError when the recording ``record`` describes (one with attempts) was made with another DART command

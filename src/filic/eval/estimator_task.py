@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from filic.data.collection import check_protocol_flags
 from filic.errors import FilicError
 from filic.estimation.estimators import METHODS
 from filic.outputs import prepare_out, progress, summary, write_metrics
@@ -216,10 +217,7 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1 or args.workers < 1:
         raise FilicError("--episodes and --workers must be at least 1")
-    if not 0.0 <= args.command_noise_mm <= 10.0:
-        raise FilicError("--command-noise-mm must be between 0 and 10 mm")
-    if not 0.0 <= args.friction_compensation <= 1.0:
-        raise FilicError("--friction-compensation must be between 0 and 1")
+    check_protocol_flags(args.command_noise_mm, args.friction_compensation)
     out = prepare_out(args.out)
     m = run_experiment(out, args.episodes, args.seed, args.workers, args.command_noise_mm, args.friction_compensation,
                        args.estimator)

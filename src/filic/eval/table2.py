@@ -26,6 +26,7 @@ from typing import Any
 
 from filic.data.collection import (
     check_protocol,
+    check_protocol_flags,
     collection_path,
     load_collection,
     recorded_estimator,
@@ -521,10 +522,7 @@ def main(argv: list[str]) -> int:
                          f"got {args.action_steps}")
     if args.demos < 3 or args.trials < 1 or args.seeds < 1 or args.dagger_episodes < 0:
         raise FilicError("--demos must be at least 3, --trials and --seeds at least 1, --dagger-episodes at least 0")
-    if args.command_noise_mm is not None and not 0.0 <= args.command_noise_mm <= 10.0:
-        raise FilicError("--command-noise-mm must be between 0 and 10 mm")
-    if args.friction_compensation is not None and not 0.0 <= args.friction_compensation <= 1.0:
-        raise FilicError("--friction-compensation must be between 0 and 1")
+    check_protocol_flags(args.command_noise_mm, args.friction_compensation)
     image_size = args.image_size or ("240x320" if args.preset == "paper" else "96x128")
     out = prepare_out(args.out)
     m = run_table2(out, args.preset, args.demos, args.trials, args.steps, args.seed, args.workers,

@@ -27,6 +27,7 @@ import numpy as np
 from filic.data.collection import (
     camera_supersample_of,
     check_protocol,
+    check_protocol_flags,
     collection_path,
     load_collection,
 )
@@ -362,12 +363,11 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1:
         raise FilicError("--episodes must be at least 1")
-    if not 0.0 <= args.command_noise_mm <= 10.0 or (args.command_noise_mm and args.teleop):
-        raise FilicError("--command-noise-mm must be between 0 and 10 mm, and is for the scripted expert only")
+    check_protocol_flags(args.command_noise_mm, args.friction_compensation)
+    if args.command_noise_mm and args.teleop:
+        raise FilicError("--command-noise-mm is for the scripted expert only")
     if args.workers < 1:
         raise FilicError("--workers must be at least 1")
-    if not 0.0 <= args.friction_compensation <= 1.0:
-        raise FilicError("--friction-compensation must be between 0 and 1")
     from filic.estimation.estimators import METHODS
     from filic.sim.profiles import get_profile
 
