@@ -61,7 +61,7 @@ def run_episode(job: EpisodeJob) -> dict[str, Any]:
     from filic.estimation.estimators import make_estimator
     from filic.estimation.twin import DigitalTwin
     from filic.sim.env import EnvConfig, PegInHoleEnv
-    from filic.teleop.expert import ScriptedExpert
+    from filic.teleop.collect import play_expert_episode
 
     global _ENV
     cfg = EnvConfig(profile=job.profile, estimator=job.estimator, render=False,
@@ -70,7 +70,7 @@ def run_episode(job: EpisodeJob) -> dict[str, Any]:
         _ENV = PegInHoleEnv(cfg)
     env = _ENV
     assert env.calibration is not None
-    obs, info = env.reset(seed=job.seed)
+    obs, _ = env.reset(seed=job.seed)
     loop = env.loop
     variants = {}
     for name in variant_names():
@@ -89,15 +89,8 @@ def run_episode(job: EpisodeJob) -> dict[str, Any]:
             estimates[name].append(est.update_arrays(s.q, s.v, s.tau, s.t)[:3].copy())
 
     loop.tick_listeners.append(log)
-    expert = ScriptedExpert(env.task, job.corrective, np.random.default_rng(job.seed + 7_919))
-    noise = np.random.default_rng(job.seed + 104_729)
-    for _ in range(env.cfg.task.max_steps):
-        action = expert.act(obs["observation.state"], obs["observation.wrench"])
-        executed = action + noise.normal(0.0, job.command_noise_m, 3) if job.command_noise_m > 0 else action
-        obs, _, terminated, truncated, info = env.step(executed)
-        if terminated or truncated:
-            break
-    return {"index": job.index, "success": bool(info["success"]), "corrective": job.corrective,
+    success, _, _ = play_expert_episode(env, obs, job.seed, job.corrective, job.command_noise_m)
+    return {"index": job.index, "success": success, "corrective": job.corrective,
             "truth": np.asarray(truth), "estimates": {k: np.asarray(v) for k, v in estimates.items()}}
 
 
@@ -173,11 +166,11 @@ def _plot(out: Path, results: list[dict[str, Any]], figures: dict[str, dict[str,
 
 def run_experiment(out: Path, episodes: int, seed: int, workers: int, command_noise_mm: float,
                    friction_compensation: float, estimator: str, profile: str = "default") -> dict[str, Any]:
-    from filic.teleop.collect import pool_results
+    from filic.teleop.collect import corrective_attempt, pool_results
 
     t0 = time.perf_counter()
-    jobs = [EpisodeJob(i, seed + i, i % 3 != 0, command_noise_mm / 1000, friction_compensation, estimator, profile)
-            for i in range(episodes)]
+    jobs = [EpisodeJob(i, seed + i, corrective_attempt(i), command_noise_mm / 1000, friction_compensation, estimator,
+                       profile) for i in range(episodes)]
     results = list(progress(pool_results(run_episode, jobs, workers), desc="episodes", total=len(jobs)))
     truth = np.concatenate([r["truth"] for r in results])
     figures = {name: force_figures(truth, np.concatenate([r["estimates"][name] for r in results]))

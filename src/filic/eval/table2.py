@@ -464,8 +464,9 @@ def recording_note(collection: dict[str, Any]) -> str:
     compensation = recorded_friction_compensation(collection)
     if compensation:
         note += f"; inner loop with {compensation:g} x the identified Coulomb friction fed forward"
-    if recorded_estimator(collection) != "inverse_dynamics":  # the paper's eq. 6
-        note += f"; wrench estimator {recorded_estimator(collection)}"
+    estimator = recorded_estimator(collection)
+    if estimator != "inverse_dynamics":  # the paper's eq. 6
+        note += f"; wrench estimator {estimator}"
     return note
 
 

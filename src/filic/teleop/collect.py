@@ -96,24 +96,41 @@ def _worker_env(job: CollectJob) -> Any:
     return _ENV
 
 
-def run_expert_attempt(job: CollectJob) -> dict[str, Any]:
-    """Run one expert episode; returns its frames and outcome."""
+def corrective_attempt(attempt: int) -> bool:
+    """Two attempts in three demonstrate force-guided corrections (the paper's mix), the rest go straight in."""
+    return attempt % 3 != 0
+
+
+def play_expert_episode(env: Any, obs: dict[str, Any], seed: int, corrective: bool, command_noise_m: float,
+                        on_action: Callable[[dict[str, Any], np.ndarray], None] | None = None,
+                        ) -> tuple[bool, dict[str, Any], Any]:
+    """The scripted expert's episode as ``filic collect`` records it, from ``env`` just reset to ``seed`` (first
+    observation ``obs``): DART noise of std ``command_noise_m`` (m, per axis) on the executed command;
+    ``on_action(obs, action)`` sees each observation with the expert's command before it is executed.
+    Returns (success, the last step's info, the expert)."""
     from filic.teleop.expert import ScriptedExpert
 
-    env = _worker_env(job)
-    obs, info = env.reset(seed=job.seed)
-    expert = ScriptedExpert(env.task, job.corrective, np.random.default_rng(job.seed + 7_919))
-    noise = np.random.default_rng(job.seed + 104_729)
-    frames = []
-    success = False
+    expert = ScriptedExpert(env.task, corrective, np.random.default_rng(seed + 7_919))
+    noise = np.random.default_rng(seed + 104_729)
+    info: dict[str, Any] = {"hole_xy": env.task.hole_xy.copy()}
     for _ in range(env.cfg.task.max_steps):
         action = expert.act(obs["observation.state"], obs["observation.wrench"])
-        frames.append(recorded_frame(obs, action))
-        executed = action + noise.normal(0.0, job.command_noise_m, 3) if job.command_noise_m > 0 else action
+        if on_action is not None:
+            on_action(obs, action)
+        executed = action + noise.normal(0.0, command_noise_m, 3) if command_noise_m > 0 else action
         obs, _, terminated, truncated, info = env.step(executed)
         if terminated or truncated:
-            success = bool(info["success"])
-            break
+            return bool(info["success"]), info, expert
+    return False, info, expert
+
+
+def run_expert_attempt(job: CollectJob) -> dict[str, Any]:
+    """Run one expert episode; returns its frames and outcome."""
+    env = _worker_env(job)
+    obs, info = env.reset(seed=job.seed)
+    frames: list[dict[str, Any]] = []
+    success, info, expert = play_expert_episode(env, obs, job.seed, job.corrective, job.command_noise_m,
+                                                lambda o, a: frames.append(recorded_frame(o, a)))
     return {
         "attempt": job.attempt,
         "success": success,
@@ -213,8 +230,8 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     if remaining <= 0:
         writer.finalize()
         return record
-    jobs = [CollectJob(a, seed + a, a % 3 != 0, image_hw, profile, estimator, command_noise_m, friction_compensation)
-            for a in range(next_attempt, max_attempts)]
+    jobs = [CollectJob(a, seed + a, corrective_attempt(a), image_hw, profile, estimator, command_noise_m,
+                       friction_compensation) for a in range(next_attempt, max_attempts)]
     bar = progress(range(remaining), desc="collect", total=remaining)
     bar_iter = iter(bar)
     try:

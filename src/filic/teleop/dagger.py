@@ -158,9 +158,10 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     if supersample != int(record.get("camera_supersample", 1)):
         raise FilicError(f"the checkpoint was trained on frames rendered with camera supersample {supersample}, "
                          f"{demos} with {record.get('camera_supersample', 1)}")
-    if recorded_estimator(policy.config.extra) != estimator:
-        raise FilicError(f"the checkpoint was trained on the {recorded_estimator(policy.config.extra)} estimate, "
-                         f"{demos} was recorded with {estimator}")
+    trained_on = recorded_estimator(policy.config.extra)
+    if trained_on != estimator:
+        raise FilicError(f"the checkpoint was trained on the {trained_on} estimate, {demos} was recorded with "
+                         f"{estimator}")
     writer = open_writer(out, image_hw, None)  # FilicError unless it holds `filic collect`'s features
     weights = weights_sha256(checkpoint)
     dagger = record.setdefault("dagger", {"checkpoint": str(checkpoint), "weights_sha256": weights,
