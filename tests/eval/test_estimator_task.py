@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from filic.cli import main as cli_main
-from filic.eval.estimator_task import force_figures, separation_auc
+from filic.eval.estimator_task import force_figures, separation_auc, touch_lead_s
 
 
 def test_separation_auc_is_the_rank_probability() -> None:
@@ -35,6 +35,16 @@ def test_force_figures_split_free_air_from_contact() -> None:
     assert f["auc_contact_vs_free"] == pytest.approx((2 / 3 + 2 / 3 + 1) / 3)  # 2 and 4 N lie above 2 of 3
 
 
+def test_touch_lead_counts_host_ticks_from_the_observation_the_expert_saw_to_the_first_true_contact() -> None:
+    truth = np.zeros((40, 3))
+    truth[25:, 2] = 3.0  # the peg touches at host tick 25
+    action_ticks = [0, 10, 20, 30]  # the expert's 1st..4th actions saw host ticks 0, 10, 20, 30
+    assert touch_lead_s(truth, action_ticks, 2, 250.0) == pytest.approx(15 / 250)  # declared 15 ticks early
+    assert touch_lead_s(truth, action_ticks, 4, 250.0) == pytest.approx(-5 / 250)  # 5 ticks late
+    assert touch_lead_s(truth, action_ticks, None, 250.0) is None
+    assert touch_lead_s(np.zeros((40, 3)), action_ticks, 2, 250.0) is None  # no contact at all
+
+
 def test_estimators_experiment_runs_and_the_observer_removes_the_dart_phantom(tmp_path: Path) -> None:
     """Under DART noise the quasi-static estimate (qacc = 0) reads the arm's accelerations as force in free air;
     the momentum observer does not. Measured against the plant's truth in one single-shot expert episode."""
@@ -47,6 +57,9 @@ def test_estimators_experiment_runs_and_the_observer_removes_the_dart_phantom(tm
                       for b in ("", "+stiction")}
     assert v["momentum_observer+cal"]["free_air_median_n"] < 0.6 * v["inverse_dynamics+cal"]["free_air_median_n"]
     assert (out / "estimators.png").stat().st_size > 10_000
+    # the phantom does not fool the expert's touch cue: it declares touch when the peg lands, not in the air
+    touch = m["expert_touch"]
+    assert touch["episodes_with_touch"] == 1 and abs(touch["lead_median_s"]) < 0.1
 
 
 def test_estimators_experiment_rejects_bad_arguments(capsys: pytest.CaptureFixture[str]) -> None:

@@ -37,6 +37,14 @@ def test_collect_small_dataset_and_resume(tmp_path, capsys):
     assert main([*args[:2], "4", *args[3:]]) == 2
     assert "camera supersample 1" in capsys.readouterr().err
     assert LeRobotDataset.open(root).num_episodes == 3
+    # nor one whose demonstrations an earlier expert made (it noticed touch from the force estimate alone)
+    assert record["expert_version"] == 2
+    record["camera_supersample"] = 2
+    del record["expert_version"]
+    (root / "meta" / "filic_collection.json").write_text(json.dumps(record))
+    assert main([*args[:2], "4", *args[3:]]) == 2
+    assert "recorded by the scripted expert version 1, this version's is 2" in capsys.readouterr().err
+    assert LeRobotDataset.open(root).num_episodes == 3
 
 
 def test_dart_executes_noisy_commands_and_records_the_experts(tmp_path, capsys):

@@ -51,6 +51,12 @@ def recorded_estimator(record: dict[str, Any]) -> str:
     return str(record.get("estimator", "inverse_dynamics"))
 
 
+def recorded_expert_version(record: dict[str, Any]) -> int:
+    """The scripted expert's version (``filic.teleop.expert.EXPERT_VERSION``) a recording's demonstrations
+    were made with; 1 for those from before the setting."""
+    return int(record.get("expert_version", 1))
+
+
 def check_protocol_flags(command_noise_mm: float | None, friction_compensation: float | None) -> None:
     """FilicError on a ``--command-noise-mm`` outside 0..10 mm or a ``--friction-compensation`` outside 0..1, the
     recording-protocol flags of ``filic collect`` and the experiments that record (None: not given)."""

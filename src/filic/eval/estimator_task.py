@@ -12,7 +12,9 @@ Per variant, force norms (N) over the host ticks, against the plant's true conta
 free air (true |F| < 0.05 N): median, 95th percentile, and the share above the expert's 4 N touch threshold;
 contact (true |F| >= 1 N): median estimate, median error |F_est - F_true|; and the AUC, the probability that a
 contact tick reads a larger force than a free-air tick (0.5: the norm says nothing about contact; 1: a threshold
-separates them). Writes ``metrics.json`` and ``estimators.png``.
+separates them). And the expert's own touch cue against the truth: per episode, how long before the peg's
+first true contact (|F| >= 1 N) the expert declared "touch" (s; < 0: after it). Writes ``metrics.json`` and
+``estimators.png``.
 """
 
 from __future__ import annotations
@@ -89,9 +91,36 @@ def run_episode(job: EpisodeJob) -> dict[str, Any]:
             estimates[name].append(est.update_arrays(s.q, s.v, s.tau, s.t)[:3].copy())
 
     loop.tick_listeners.append(log)
-    success, _, _ = play_expert_episode(env, obs, job.seed, job.corrective, job.command_noise_m)
-    return {"index": job.index, "success": success, "corrective": job.corrective,
-            "truth": np.asarray(truth), "estimates": {k: np.asarray(v) for k, v in estimates.items()}}
+    action_ticks: list[int] = []  # host ticks logged when each expert action was decided
+    success, _, expert = play_expert_episode(env, obs, job.seed, job.corrective, job.command_noise_m,
+                                             lambda o, a: action_ticks.append(len(truth)))
+    truth_arr = np.asarray(truth)
+    touch = next((step for name, step in expert.events if name == "touch"), None)
+    return {"index": job.index, "success": success, "corrective": job.corrective, "truth": truth_arr,
+            "estimates": {k: np.asarray(v) for k, v in estimates.items()},
+            "touch_lead_s": touch_lead_s(truth_arr, action_ticks, touch, loop.cfg.host_hz)}
+
+
+def touch_lead_s(truth: np.ndarray, action_ticks: list[int], touch_step: int | None, host_hz: float) -> float | None:
+    """Seconds from the expert's "touch" (declared at its ``touch_step``-th action, 1-based, which saw the host
+    tick ``action_ticks[touch_step - 1]``) to the first host tick of ``truth`` (T, 3; N) with |F| >= 1 N:
+    > 0 when it was declared before the peg touched anything. None without a touch or a contact."""
+    contact = np.flatnonzero(np.linalg.norm(truth, axis=1) >= CONTACT_N) if len(truth) else np.array([])
+    if touch_step is None or contact.size == 0:
+        return None
+    return float(contact[0] - action_ticks[touch_step - 1]) / host_hz
+
+
+def touch_figures(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """The expert's touch timing over episodes: how many declared one, and the lead (s) before true contact."""
+    leads = np.array([r["touch_lead_s"] for r in results if r["touch_lead_s"] is not None])
+    return {
+        "episodes_with_touch": int(leads.size),
+        "single_shot_with_touch": sum(r["touch_lead_s"] is not None and not r["corrective"] for r in results),
+        "lead_median_s": float(np.median(leads)) if leads.size else None,
+        "lead_max_s": float(np.max(leads)) if leads.size else None,
+        "early_over_0p1_s": int(np.sum(leads > 0.1)),
+    }
 
 
 def separation_auc(free: np.ndarray, contact: np.ndarray) -> float:
@@ -185,6 +214,7 @@ def run_experiment(out: Path, episodes: int, seed: int, workers: int, command_no
         "contact_true_median_n": float(np.median(true_norm[true_norm >= CONTACT_N])) if np.any(
             true_norm >= CONTACT_N) else float("nan"),
         "touch_threshold_n": TOUCH_THRESHOLD_N,
+        "expert_touch": touch_figures(results),
         "variants": figures,
         "best_auc": max(figures, key=lambda n: figures[n]["auc_contact_vs_free"]),
         "seconds": time.perf_counter() - t0,
@@ -216,7 +246,10 @@ def main(argv: list[str]) -> int:
                        args.estimator)
     best = m["variants"][m["best_auc"]]
     base = m["variants"][f"{args.estimator}+cal"]
+    touch = m["expert_touch"]
+    lead = "" if touch["lead_median_s"] is None else f", median {touch['lead_median_s']:+.2f} s before contact"
     summary(f"estimators: free-air median |F| {base['free_air_median_n']:.2f} N with {args.estimator}+cal "
             f"(AUC {base['auc_contact_vs_free']:.2f}); best {m['best_auc']}: {best['free_air_median_n']:.2f} N "
-            f"(AUC {best['auc_contact_vs_free']:.2f}) -> {out}/metrics.json")
+            f"(AUC {best['auc_contact_vs_free']:.2f}); expert touch in {touch['episodes_with_touch']} of "
+            f"{m['episodes']} episodes{lead} -> {out}/metrics.json")
     return 0

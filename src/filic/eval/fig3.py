@@ -61,6 +61,18 @@ def plot_traces(dataset: Any, episodes: list[int], path: Path) -> list[dict[str,
     return described
 
 
+def early_touch_marks(root: Path, described: list[dict[str, Any]]) -> bool:
+    """Whether ``described`` episodes of the FILIC recording at ``root`` carry touch marks of the version-1
+    expert, whose force-only cue fired early in the air when the recording had DART noise."""
+    from filic.data.collection import collection_path, load_collection, recorded_expert_version
+
+    if not collection_path(root).exists():
+        return False
+    record = load_collection(root)
+    touched = any(name == "touch" for d in described for name, _ in d["events"] or [])
+    return touched and recorded_expert_version(record) < 2 and float(record.get("command_noise_m") or 0.0) > 0
+
+
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="filic experiment fig3", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -102,8 +114,12 @@ def main(argv: list[str]) -> int:
     lines = ["# Force traces of demonstrations (paper Fig. 3) and static-load accuracy (paper Fig. 4)", "",
              "Estimated wrench (solid; robot-on-environment, world frame, at the TCP) and plant truth (dashed). "
              "Events: t1 the peg touches the block face, t2 the force-guided correction starts, t3 the peg "
-             "enters the hole.", "", "![Fig. 3](fig3.png)", "", "| episode | kind | events (s) | peak |f| (N) |",
-             "|---|---|---|---|"]
+             "enters the hole.", ""]
+    if early_touch_marks(root, described):
+        lines += ["Note: this recording's scripted expert (version 1) noticed touch from the estimated force alone; "
+                  "under DART noise its t1 marks (and the corrections after them) land up to a second before the "
+                  "peg touches (`filic experiment estimators`). Record it again for true marks.", ""]
+    lines += ["![Fig. 3](fig3.png)", "", "| episode | kind | events (s) | peak |f| (N) |", "|---|---|---|---|"]
     for d in described:
         ev = ", ".join(f"{n} {s / ds.fps:.2f}" for n, s in (d["events"] or []))
         lines.append(f"| {d['episode']} | {'corrective' if d['corrective'] else 'single-shot'} | {ev} | "

@@ -30,6 +30,7 @@ from filic.data.collection import (
     check_protocol_flags,
     collection_path,
     load_collection,
+    recorded_expert_version,
 )
 from filic.errors import FilicError
 from filic.outputs import progress, summary, write_json
@@ -212,6 +213,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     ``friction_compensation``: the inner loop's Coulomb feed-forward (``filic.control.friction_compensation``),
     kept in the record so that training and evaluation run the loop the same way."""
     from filic.sim.env import EnvConfig
+    from filic.teleop.expert import EXPERT_VERSION
 
     t0 = time.perf_counter()
     writer = open_writer(root, image_hw, video)
@@ -221,9 +223,13 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     record["attempts"] = [a for a in record["attempts"] if a["saved"] is False or a["episode"] < writer.num_episodes]
     previous_seconds = float(record.get("seconds") or 0.0)
     check_protocol(root, record, command_noise_m, friction_compensation, estimator)
+    if record["attempts"] and recorded_expert_version(record) != EXPERT_VERSION:
+        raise FilicError(f"{root} was recorded by the scripted expert version {recorded_expert_version(record)}, "
+                         f"this version's is {EXPERT_VERSION} (it notices touch differently): record into a new "
+                         "folder")
     record.update(task="peg_in_hole", seed=seed, profile=profile, estimator=estimator, image_hw=list(image_hw),
                   camera_supersample=supersample, video=writer.video_quality, command_noise_m=command_noise_m,
-                  friction_compensation=friction_compensation)
+                  friction_compensation=friction_compensation, expert_version=EXPERT_VERSION)
     next_attempt = 1 + max((a["attempt"] for a in record["attempts"]), default=-1)
     max_attempts = int(np.ceil(episodes * max_attempt_factor)) + 3
     remaining = episodes - writer.num_episodes

@@ -10,7 +10,10 @@ Strategy (the expert knows the true hole position, the way a person sees it, but
 2. descend at 2 cm/s. Single-shot episodes aim at the hole (within 0.3 mm) and go straight in;
 3. touch (corrective episodes aim 0.6-4 mm off in a random direction, beyond the 0.5 mm clearance): the peg lands
    on the block's top face. The expert notices it from the estimated contact force (-f_z above 4 N, robot
-   pushing down) or from the tip no longer following the command, and records the contact height;
+   pushing down) while it sees the peg at the face (tip within 1 mm above it), or from the tip no longer following
+   the command, and records the contact height. The force alone is not trusted: under DART noise the paper's
+   quasi-static estimate reads 4 N or more in 83 % of free-air ticks (``filic experiment estimators``), which
+   would start the search in the air, 0.8 s before the peg lands, in every demonstration;
 4. search and correct: keeps a light press (target 2 mm below the contact height, adjusted to keep the press
    between 1.5 and 8 N) and slides towards the hole at 8 mm/s with a slight human wobble; the sliding shows in
    f_x/f_y (friction) and the press in f_z. When the peg drops into the mouth (tip 2 mm below the top face or
@@ -37,6 +40,9 @@ import numpy as np
 from filic.sim.tasks.peg_in_hole import BLOCK_TOP_M, HOLE_BOTTOM_M, PegInHoleTask
 
 OUTER_DT = 1.0 / 25.0
+# Kept in a recording's record (``expert_version``), so that a resumed recording is one expert's. 1 (records
+# without the key): the touch cue trusted the force estimate alone; 2: only with the peg at the face.
+EXPERT_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -52,6 +58,7 @@ class ExpertConfig:
     align_speed: float = 0.005
     press_depth_m: float = 0.002
     touch_force_n: float = 4.0
+    touch_height_m: float = 0.001  # the force cue counts with the tip at most this far above the face
     single_shot_aim_error_m: float = 0.0003
     corrective_aim_error_m: tuple[float, float] = (0.0006, 0.004)
     wobble_m_s: float = 0.002
@@ -164,7 +171,8 @@ class ScriptedExpert:
             self._move_towards(goal, cfg.descend_speed)
             lag = self.target[2] - tip[2]
             self._stalled = self._stalled + 1 if lag < -0.006 else 0
-            self._contact_or_mouth(tip, touching=press > cfg.touch_force_n or self._stalled >= 3)
+            at_face = tip[2] < BLOCK_TOP_M + cfg.touch_height_m
+            self._contact_or_mouth(tip, touching=(press > cfg.touch_force_n and at_face) or self._stalled >= 3)
         elif self.phase == "search":
             assert self.contact_z is not None
             if not any(e[0] == "correction" for e in self.events):
