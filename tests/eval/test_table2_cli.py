@@ -77,7 +77,10 @@ def test_bar_chart_takes_no_successes(tmp_path: Path) -> None:
 def test_report_header_says_when_the_demonstrations_were_recorded_with_dart():
     from filic.eval.table2 import recording_note
 
-    assert recording_note({"command_noise_m": 0.0015}) == "; DART: executed with 1.5 mm command noise"
+    dart = {"command_noise_m": 0.0015, "expert_version": 2}
+    assert recording_note(dart) == "; DART: executed with 1.5 mm command noise"
+    assert recording_note({"command_noise_m": 0.0015}).endswith("; scripted expert version 1 (its force-only touch "
+                                                               "cue fired in the air under DART)")
     assert recording_note({"episodes": 150}) == "" and recording_note({"command_noise_m": 0.0}) == ""
     assert recording_note({"friction_compensation": 0.8}) == (
         "; inner loop with 0.8 x the identified Coulomb friction fed forward")

@@ -30,6 +30,7 @@ from filic.data.collection import (
     collection_path,
     load_collection,
     recorded_estimator,
+    recorded_expert_version,
     recorded_friction_compensation,
 )
 from filic.errors import FilicError
@@ -467,6 +468,8 @@ def recording_note(collection: dict[str, Any]) -> str:
     estimator = recorded_estimator(collection)
     if estimator != "inverse_dynamics":  # the paper's eq. 6
         note += f"; wrench estimator {estimator}"
+    if noise and recorded_expert_version(collection) < 2:
+        note += "; scripted expert version 1 (its force-only touch cue fired in the air under DART)"
     return note
 
 
