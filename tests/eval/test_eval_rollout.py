@@ -148,6 +148,18 @@ def test_dagger_refuses_a_policy_trained_on_another_estimate(tiny_run, tmp_path,
     assert main(["dagger", "--checkpoint", str(step), "--demos", str(tiny_run.parent / "ds"), "--out",
                  str(tmp_path / "d"), "--episodes", "1", "--workers", "1", "--backend", "torch"]) == 2
     assert "trained on the momentum_observer estimate" in capsys.readouterr().err
+    # demonstrations of an earlier scripted expert are not extended with the labels of this one
+    from filic.data.collection import COLLECTION_PATH
+
+    old = tmp_path / "old_demos"
+    shutil.copytree(tiny_run.parent / "ds", old)
+    record = json.loads((old / COLLECTION_PATH).read_text())
+    del record["expert_version"]
+    (old / COLLECTION_PATH).write_text(json.dumps(record))
+    assert main(["dagger", "--checkpoint", str(tiny_run), "--demos", str(old), "--out", str(tmp_path / "d1"),
+                 "--episodes", "1", "--workers", "1", "--backend", "torch"]) == 2
+    assert "recorded by the scripted expert version 1, the rollouts would be labelled by version 2" in (
+        capsys.readouterr().err)
 
 
 def test_dagger_appends_relabelled_policy_rollouts_and_resumes(tiny_run, tmp_path, capsys):

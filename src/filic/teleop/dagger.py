@@ -33,6 +33,7 @@ from filic.data.collection import (
     collection_path,
     load_collection,
     recorded_estimator,
+    recorded_expert_version,
     recorded_friction_compensation,
 )
 from filic.errors import FilicError
@@ -137,6 +138,7 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     rendered; the policy executes ``action_steps`` targets of each chunk open loop, as ``filic eval`` does."""
     from filic.policy.inference import FilicPolicy
     from filic.teleop.collect import TASK_TEXT, open_writer, pool_results
+    from filic.teleop.expert import EXPERT_VERSION
 
     # clear errors now (a bad checkpoint, action steps outside the chunk), and the ONNX export cached once
     policy = FilicPolicy.load(str(checkpoint), backend=backend, ensemble=False, action_steps=action_steps)
@@ -158,6 +160,10 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     if supersample != int(record.get("camera_supersample", 1)):
         raise FilicError(f"the checkpoint was trained on frames rendered with camera supersample {supersample}, "
                          f"{demos} with {record.get('camera_supersample', 1)}")
+    if recorded_expert_version(record) != EXPERT_VERSION:
+        raise FilicError(f"{demos} was recorded by the scripted expert version {recorded_expert_version(record)}, "
+                         f"the rollouts would be labelled by version {EXPERT_VERSION} (it notices touch "
+                         "differently): record the demonstrations again")
     trained_on = recorded_estimator(policy.config.extra)
     if trained_on != estimator:
         raise FilicError(f"the checkpoint was trained on the {trained_on} estimate, {demos} was recorded with "
