@@ -98,7 +98,8 @@ def run_episode(job: EpisodeJob) -> dict[str, Any]:
     touch = next((step for name, step in expert.events if name == "touch"), None)
     return {"index": job.index, "success": success, "corrective": job.corrective, "truth": truth_arr,
             "estimates": {k: np.asarray(v) for k, v in estimates.items()},
-            "touch_lead_s": touch_lead_s(truth_arr, action_ticks, touch, loop.cfg.host_hz)}
+            "touch_lead_s": touch_lead_s(truth_arr, action_ticks, touch, loop.cfg.host_hz),
+            "touch_tick": None if touch is None else action_ticks[touch - 1]}
 
 
 def touch_lead_s(truth: np.ndarray, action_ticks: list[int], touch_step: int | None, host_hz: float) -> float | None:
@@ -167,6 +168,8 @@ def _plot(out: Path, results: list[dict[str, Any]], figures: dict[str, dict[str,
     ax_t.plot(t, np.linalg.norm(shown["truth"], axis=1), "k", lw=1.5, label="truth (plant)")
     for name in dict.fromkeys([f"{estimator}+cal", "momentum_observer+cal"]):
         ax_t.plot(t, np.linalg.norm(shown["estimates"][name], axis=1), lw=0.8, label=name)
+    if shown["touch_tick"] is not None:
+        ax_t.axvline(shown["touch_tick"] / 250.0, color="r", ls=":", lw=1.2, label="expert declares touch")
     ax_t.set_xlabel("time (s)")
     ax_t.set_ylabel("|F| (N)")
     ax_t.set_title(f"episode {shown['index']} (corrective): force norm, estimate vs truth")
