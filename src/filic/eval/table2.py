@@ -46,12 +46,14 @@ LABELS = {"pos": "EE position", "pos_jt": "EE position + joint torque", "pos_ef"
 # The recording protocol of a new table2 / demo recording (``filic collect --command-noise-mm``,
 # ``--friction-compensation``): DART noise and the inner loop's friction feed-forward, both beyond the paper.
 # With 5 action steps, pos_ef scored 50/50 (seed 1) and 46/50 (seed 0) with them, 10/50 (seed 0) without
-# (docs/experiments.md, the fourteenth and fifteenth sessions); 0 and 0 give the paper's plain protocol.
+# (docs/experiments.md, the fourteenth and fifteenth sessions, the version-1 expert); with the version-2 expert
+# 44/50 and 41/50 (seventeenth session); 0 and 0 give the paper's plain protocol.
 DEFAULT_COMMAND_NOISE_MM = 1.5
 DEFAULT_FRICTION_COMPENSATION = 1.0
 # The paper's eq. 6. The momentum observer reads far less force in free air under DART (filic experiment
 # estimators), yet its recording trained weaker policies: pos_ef 32/50 and 48/50 against 46/50 and 50/50,
-# pos_jt 21/50 against 49/50 (docs/experiments.md, sixteenth session; the expert's touch cue changes with it).
+# pos_jt 21/50 against 49/50 (docs/experiments.md, sixteenth session; the version-1 expert's touch cue changed
+# with it); with the version-2 expert, whose touch timing is the same on both, pos_ef 27/50 against 44/50.
 DEFAULT_ESTIMATOR = "inverse_dynamics"
 
 
