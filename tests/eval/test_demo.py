@@ -23,3 +23,4 @@ def test_demo_small(tmp_path):
         assert figure in report and (out / figure).exists()
     assert "filic experiment table2" in report
     assert recording_note(metrics["collection"]) in report
+    assert metrics["collection"]["expert_version"] == 2 and "expert version 1" not in report

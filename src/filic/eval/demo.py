@@ -73,7 +73,7 @@ def main(argv: list[str]) -> int:
         "static_load": {k: static[k] for k in ("method", "profile", "loads_kg", "mean_error_n", "std_error_n")},
         "collection": {k: collection.get(k) for k in ("episodes", "expert_success_rate", "corrective_episodes",
                                                       "single_shot_episodes", "seconds", "command_noise_m",
-                                                      "friction_compensation")},
+                                                      "friction_compensation", "estimator", "expert_version")},
         "train": {k: run.get(k) for k in ("variant", "preset", "steps", "final_train_loss", "final_val_loss",
                                           "seconds")},
         "eval": {k: ev.get(k) for k in ("success_rate", "ci95", "trials", "successes", "mean_time_s",
@@ -86,7 +86,7 @@ def main(argv: list[str]) -> int:
     lo, hi = ev["ci95"]
     summary(f"demo: done in {seconds / 60:.1f} min; {ev['successes']}/{ev['trials']} insertions "
             f"(95% CI {100 * lo:.0f}-{100 * hi:.0f}%) after {args.steps} training steps -> {out}/report.md\n"
-            f"next: filic experiment table2 --out out/table2   (the paper's ablation, about 1.8 h on a 2-core CPU)")
+            f"next: filic experiment table2 --out out/table2   (the paper's ablation, 1-2 h on a 2-core CPU)")
     return 0
 
 
