@@ -57,6 +57,12 @@ def recorded_expert_version(record: dict[str, Any]) -> int:
     return int(record.get("expert_version", 1))
 
 
+def early_touch_cue(record: dict[str, Any]) -> bool:
+    """Whether a recording's touch events came from the version-1 expert under DART noise, whose force-only cue
+    fired in the air, up to a second before the peg touched (``filic experiment estimators``)."""
+    return float(record.get("command_noise_m") or 0.0) > 0 and recorded_expert_version(record) < 2
+
+
 def check_protocol_flags(command_noise_mm: float | None, friction_compensation: float | None) -> None:
     """FilicError on a ``--command-noise-mm`` outside 0..10 mm or a ``--friction-compensation`` outside 0..1, the
     recording-protocol flags of ``filic collect`` and the experiments that record (None: not given)."""
@@ -67,9 +73,11 @@ def check_protocol_flags(command_noise_mm: float | None, friction_compensation: 
 
 
 def check_protocol(root: Path, record: dict[str, Any], command_noise_m: float | None,
-                   friction_compensation: float | None, estimator: str | None = None) -> None:
+                   friction_compensation: float | None, estimator: str | None = None,
+                   expert_version: int | None = None) -> None:
     """FilicError when the recording ``record`` describes (one with attempts) was made with another DART command
-    noise (m), inner-loop friction feed-forward or wrench estimator than given; None does not check that setting."""
+    noise (m), inner-loop friction feed-forward, wrench estimator or scripted-expert version than given; None does
+    not check that setting."""
     if not record.get("attempts"):
         return
     had_noise = float(record.get("command_noise_m") or 0.0)
@@ -84,6 +92,10 @@ def check_protocol(root: Path, record: dict[str, Any], command_noise_m: float | 
     if estimator is not None and had_estimator != estimator:
         raise FilicError(f"{root} was recorded with --estimator {had_estimator}, not {estimator}: "
                          "pass the same to resume or reuse it, or use another folder")
+    had_version = recorded_expert_version(record)
+    if expert_version is not None and had_version != expert_version:
+        raise FilicError(f"{root} was recorded by the scripted expert version {had_version}, this version's is "
+                         f"{expert_version} (it notices touch differently): record into a new folder")
 
 
 def recorded_loop_friction_compensation(root: Path) -> float:

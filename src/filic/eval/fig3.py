@@ -64,13 +64,12 @@ def plot_traces(dataset: Any, episodes: list[int], path: Path) -> list[dict[str,
 def early_touch_marks(root: Path, described: list[dict[str, Any]]) -> bool:
     """Whether ``described`` episodes of the FILIC recording at ``root`` carry touch marks of the version-1
     expert, whose force-only cue fired early in the air when the recording had DART noise."""
-    from filic.data.collection import collection_path, load_collection, recorded_expert_version
+    from filic.data.collection import collection_path, early_touch_cue, load_collection
 
     if not collection_path(root).exists():
         return False
-    record = load_collection(root)
     touched = any(name == "touch" for d in described for name, _ in d["events"] or [])
-    return touched and recorded_expert_version(record) < 2 and float(record.get("command_noise_m") or 0.0) > 0
+    return touched and early_touch_cue(load_collection(root))
 
 
 def main(argv: list[str]) -> int:

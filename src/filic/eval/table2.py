@@ -28,9 +28,9 @@ from filic.data.collection import (
     check_protocol,
     check_protocol_flags,
     collection_path,
+    early_touch_cue,
     load_collection,
     recorded_estimator,
-    recorded_expert_version,
     recorded_friction_compensation,
 )
 from filic.errors import FilicError
@@ -470,7 +470,7 @@ def recording_note(collection: dict[str, Any]) -> str:
     estimator = recorded_estimator(collection)
     if estimator != "inverse_dynamics":  # the paper's eq. 6
         note += f"; wrench estimator {estimator}"
-    if noise and recorded_expert_version(collection) < 2:
+    if early_touch_cue(collection):
         note += "; scripted expert version 1 (its force-only touch cue fired in the air under DART)"
     return note
 

@@ -30,7 +30,6 @@ from filic.data.collection import (
     check_protocol_flags,
     collection_path,
     load_collection,
-    recorded_expert_version,
 )
 from filic.errors import FilicError
 from filic.outputs import progress, summary, write_json
@@ -222,11 +221,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     _check_camera_model(root, record, supersample)
     record["attempts"] = [a for a in record["attempts"] if a["saved"] is False or a["episode"] < writer.num_episodes]
     previous_seconds = float(record.get("seconds") or 0.0)
-    check_protocol(root, record, command_noise_m, friction_compensation, estimator)
-    if record["attempts"] and recorded_expert_version(record) != EXPERT_VERSION:
-        raise FilicError(f"{root} was recorded by the scripted expert version {recorded_expert_version(record)}, "
-                         f"this version's is {EXPERT_VERSION} (it notices touch differently): record into a new "
-                         "folder")
+    check_protocol(root, record, command_noise_m, friction_compensation, estimator, EXPERT_VERSION)
     record.update(task="peg_in_hole", seed=seed, profile=profile, estimator=estimator, image_hw=list(image_hw),
                   camera_supersample=supersample, video=writer.video_quality, command_noise_m=command_noise_m,
                   friction_compensation=friction_compensation, expert_version=EXPERT_VERSION)

@@ -13,7 +13,7 @@ Strategy (the expert knows the true hole position, the way a person sees it, but
    pushing down) while it sees the peg at the face (tip within 1 mm above it), or from the tip no longer following
    the command, and records the contact height. The force alone is not trusted: under DART noise the paper's
    quasi-static estimate reads 4 N or more in 83 % of free-air ticks (``filic experiment estimators``), which
-   would start the search in the air, 0.8 s before the peg lands, in every demonstration;
+   would start the search in the air, 0.5-0.8 s before the peg lands, in every demonstration;
 4. search and correct: keeps a light press (target 2 mm below the contact height, adjusted to keep the press
    between 1.5 and 8 N) and slides towards the hole at 8 mm/s with a slight human wobble; the sliding shows in
    f_x/f_y (friction) and the press in f_z. When the peg drops into the mouth (tip 2 mm below the top face or
