@@ -56,3 +56,12 @@ def test_past_and_short_follow_the_trials_own_approach_direction():
     tip = (0.34, 0.0, BLOCK_TOP_M + 0.012)
     assert failure_outcome(tip, HOLE, start) == "stopped above, past the hole"
     assert failure_outcome(tip, HOLE) == "stopped above, short of the hole"
+
+
+def test_outcomes_follow_the_trials_own_block_height():
+    # a tip 12 mm beside the axis, 4 mm above the nominal face: on a block raised 4 mm it rests on the face
+    tip = [HOLE[0] + 0.012, HOLE[1], BLOCK_TOP_M + 0.004]
+    trial = {"success": False, "final_tcp_m": tip, "hole_xy_m": list(HOLE)}
+    assert failure_summary([trial])["counts"]["stopped above, past the hole"] == 1
+    assert failure_summary([{**trial, "block_top_m": BLOCK_TOP_M + 0.004}])["counts"]["on the block face"] == 1
+    assert failure_outcome(tip, HOLE, block_top_m=BLOCK_TOP_M + 0.004) == "on the block face"

@@ -8,6 +8,9 @@ from pathlib import Path
 import pytest
 
 from filic.cli import main as cli_main
+from filic.policy import checkpoint as ckpt
+from filic.policy.side_by_side import threads_per_job
+from filic.sim.tasks.peg_in_hole import BLOCK_TOP_M
 
 
 def test_table2_with_two_seeds_trains_each_variant_twice_and_pools(tmp_path: Path) -> None:
@@ -17,14 +20,17 @@ def test_table2_with_two_seeds_trains_each_variant_twice_and_pools(tmp_path: Pat
     assert cli_main(argv) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["seeds"] == 2
+    assert (m["train_jobs"], m["train_threads"]) == (3, threads_per_job(3))  # no CUDA here: side by side
     for v in ("pos", "pos_jt", "pos_ef"):
         assert m[v]["trials"] == 2 and len(m[v]["per_seed"]) == 2
         assert sum(m[v]["failures"]["counts"].values()) == m[v]["trials"] - m[v]["successes"]
         for name, seed in ((v, 0), (f"{v}_seed1", 1)):
             state = json.loads((out / "runs" / name / "checkpoints" / "step_000002" / "train_state.json").read_text())
             assert state["seed"] == seed
+            assert json.loads((out / "runs" / name / "metrics.json").read_text())["torch_threads"] == m["train_threads"]
     report = (out / "report.md").read_text()
     assert "per seed" in report and "What each cue reveals" in report and "| weight EMA decay |" in report
+    assert "trained 3 side by side" in report
     assert any(m[v]["successes"] < 2 for v in ("pos", "pos_jt", "pos_ef")) == ("How the failures ended" in report)
     assert len(m["invocations"]) == 1
 
@@ -34,16 +40,26 @@ def test_table2_rejects_zero_seeds(tmp_path: Path, capsys: pytest.CaptureFixture
     assert "--seeds" in capsys.readouterr().err
     assert cli_main(["experiment", "table2", "--out", str(tmp_path / "x"), "--action-steps", "26"]) == 2
     assert "--action-steps must be in 1..25" in capsys.readouterr().err
+    assert cli_main(["experiment", "table2", "--out", str(tmp_path / "x"), "--train-jobs", "0"]) == 2
+    assert "--train-jobs and --train-threads must be at least 1" in capsys.readouterr().err
 
 
 def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
     out = tmp_path / "t2"
     argv = ["experiment", "table2", "--out", str(out), "--demos", "3", "--trials", "1", "--steps", "2",
             "--workers", "1", "--no-ensemble-eval", "--dagger-episodes", "1", "--image-size", "32x48",
-            "--action-steps", "3"]
+            "--action-steps", "3", "--train-jobs", "1", "--train-threads", "1", "--block-height-mm", "2"]
     assert cli_main(argv) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["action_steps"] == 3
+    assert (m["train_jobs"], m["train_threads"]) == (1, 1)
+    assert "trained one after another, with 1 torch thread" in (out / "report.md").read_text()
+    assert "the block raised or lowered within +-2 mm per episode" in (out / "report.md").read_text()
+    # the perturbed block goes from the recording into every checkpoint, and the trials draw it the same way
+    for name in ("pos", "pos_ef_dagger"):
+        assert ckpt.load_config(ckpt.resolve(out / "runs" / name)).extra["block_height_m"] == 0.002
+        top = json.loads((out / "eval" / name / "metrics.json").read_text())["per_trial"][0]["block_top_m"]
+        assert top != BLOCK_TOP_M and abs(top - BLOCK_TOP_M) <= 0.002
     for name in ("pos", "pos_ef_dagger"):  # the trials, before and after DAgger, execute 3 targets per pass
         assert json.loads((out / "eval" / name / "metrics.json").read_text())["action_steps"] == 3
     for v in ("pos", "pos_jt", "pos_ef"):
@@ -52,7 +68,7 @@ def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
         assert record["episodes"] == 3 and record["dagger"]["episodes"] == 1
         assert record["dagger"]["action_steps"] == 3  # the rollouts execute the policy as the trials do
         assert record["dagger"]["checkpoint"] == str(out / "runs" / v)
-        assert (out / "runs" / f"{v}_dagger" / "metrics.json").exists()
+        assert json.loads((out / "runs" / f"{v}_dagger" / "metrics.json").read_text())["torch_threads"] == 1
     assert set(m["dagger"]["comparisons"]) == {"pos_jt vs pos", "pos_ef vs pos", "pos_ef vs pos_jt"}
     report = (out / "report.md").read_text()
     assert "After one DAgger round" in report and "gain over demonstrations only" in report

@@ -85,3 +85,24 @@ def test_friction_compensation_is_recorded_and_kept_on_resume(tmp_path, capsys):
     capsys.readouterr()
     assert main([*args[:2], "2", *args[3:], "--friction-compensation", "0.8", "--estimator", "momentum_observer"]) == 2
     assert "recorded with --estimator inverse_dynamics, not momentum_observer" in capsys.readouterr().err
+
+
+def test_block_height_perturbation_is_recorded_per_episode_and_kept_on_resume(tmp_path, capsys):
+    """--block-height-mm: each episode's block top is recorded, within +- the setting; a resume must pass the same."""
+    from filic.data.collection import recorded_loop_block_height
+    from filic.sim.tasks.peg_in_hole import BLOCK_TOP_M
+
+    root = tmp_path / "bh"
+    args = ["collect", "--episodes", "3", "--workers", "1", "--image-size", "32x48", "--out", str(root)]
+    assert main([*args, "--block-height-mm", "3"]) == 0
+    assert recorded_loop_block_height(root) == 0.003
+    ds = LeRobotDataset.open(root)
+    tops = [ds.episode_meta(e)["block_top_m"] for e in range(ds.num_episodes)]
+    assert len(set(tops)) == 3 and all(abs(t - BLOCK_TOP_M) <= 0.003 for t in tops)
+    capsys.readouterr()
+    assert main([*args[:2], "4", *args[3:]]) == 2  # resumed with the fixed block: refused
+    assert "--block-height-mm 3, not 0" in capsys.readouterr().err
+    assert main([*args[:-1], str(tmp_path / "x"), "--block-height-mm", "11"]) == 2
+    assert "--block-height-mm must be between 0 and 10 mm" in capsys.readouterr().err
+    assert main(["collect", "--out", str(tmp_path / "y"), "--teleop", "keyboard", "--block-height-mm", "1"]) == 2
+    assert "for the scripted expert only" in capsys.readouterr().err

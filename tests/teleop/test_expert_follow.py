@@ -4,16 +4,21 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from filic.sim.tasks.peg_in_hole import BLOCK_TOP_M
+from filic.sim.tasks.peg_in_hole import BLOCK_TOP_M, HOLE_BOTTOM_M
 from filic.teleop.expert import ScriptedExpert
 
 HOLE = np.array([0.36, 0.0])
+
+
+def _fake_task() -> SimpleNamespace:
+    """What the expert reads of the task: the hole centre and the fixed block's heights (m, world)."""
+    return SimpleNamespace(hole_xy=HOLE.copy(), block_top=BLOCK_TOP_M, hole_bottom=np.array([*HOLE, HOLE_BOTTOM_M]))
 NO_FORCE = np.zeros(6)
 UP_1MM = np.array([0.0, 0.0, 0.001])
 
 
 def _expert() -> ScriptedExpert:
-    return ScriptedExpert(SimpleNamespace(hole_xy=HOLE.copy()), corrective=False, rng=np.random.default_rng(0))
+    return ScriptedExpert(_fake_task(), corrective=False, rng=np.random.default_rng(0))
 
 
 def test_peg_resting_on_the_face_starts_the_search_from_the_policy_command():

@@ -4,16 +4,21 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from filic.sim.tasks.peg_in_hole import BLOCK_TOP_M
+from filic.sim.tasks.peg_in_hole import BLOCK_TOP_M, HOLE_BOTTOM_M
 from filic.teleop.expert import ScriptedExpert
 
 HOLE = np.array([0.36, 0.0])
+
+
+def _fake_task() -> SimpleNamespace:
+    """What the expert reads of the task: the hole centre and the fixed block's heights (m, world)."""
+    return SimpleNamespace(hole_xy=HOLE.copy(), block_top=BLOCK_TOP_M, hole_bottom=np.array([*HOLE, HOLE_BOTTOM_M]))
 PHANTOM = np.array([0, 0, -10.0, 0, 0, 0])  # 10 N "pressing down", well above the 4 N threshold
 
 
 def _descending_expert() -> tuple[ScriptedExpert, np.ndarray]:
     """A corrective expert whose arm tracks every target exactly, run until it descends; returns it and the tip."""
-    expert = ScriptedExpert(SimpleNamespace(hole_xy=HOLE.copy()), corrective=True, rng=np.random.default_rng(3))
+    expert = ScriptedExpert(_fake_task(), corrective=True, rng=np.random.default_rng(3))
     tip = np.array([0.30, 0.0, 0.10])
     for _ in range(200):
         tip = expert.act(tip, np.zeros(6))

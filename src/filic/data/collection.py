@@ -51,6 +51,13 @@ def recorded_estimator(record: dict[str, Any]) -> str:
     return str(record.get("estimator", "inverse_dynamics"))
 
 
+def recorded_block_height(record: dict[str, Any]) -> float:
+    """The block height perturbation (m, uniform +- per episode; ``PegInHoleConfig.perturb_height_m``) a
+    recording, or a policy config's ``extra`` copied from one, was made with; 0 (the paper's fixed block) for
+    those from before the setting."""
+    return float(record.get("block_height_m", 0.0))
+
+
 def recorded_expert_version(record: dict[str, Any]) -> int:
     """The scripted expert's version (``filic.teleop.expert.EXPERT_VERSION``) a recording's demonstrations
     were made with; 1 for those from before the setting."""
@@ -63,21 +70,25 @@ def early_touch_cue(record: dict[str, Any]) -> bool:
     return float(record.get("command_noise_m") or 0.0) > 0 and recorded_expert_version(record) < 2
 
 
-def check_protocol_flags(command_noise_mm: float | None, friction_compensation: float | None) -> None:
-    """FilicError on a ``--command-noise-mm`` outside 0..10 mm or a ``--friction-compensation`` outside 0..1, the
-    recording-protocol flags of ``filic collect`` and the experiments that record (None: not given)."""
+def check_protocol_flags(command_noise_mm: float | None, friction_compensation: float | None,
+                         block_height_mm: float | None = None) -> None:
+    """FilicError on a ``--command-noise-mm`` outside 0..10 mm, a ``--friction-compensation`` outside 0..1 or a
+    ``--block-height-mm`` outside 0..10 mm, the recording-protocol flags of ``filic collect`` and the experiments
+    that record (None: not given)."""
     if command_noise_mm is not None and not 0.0 <= command_noise_mm <= 10.0:
         raise FilicError("--command-noise-mm must be between 0 and 10 mm")
     if friction_compensation is not None and not 0.0 <= friction_compensation <= 1.0:
         raise FilicError("--friction-compensation must be between 0 and 1")
+    if block_height_mm is not None and not 0.0 <= block_height_mm <= 10.0:
+        raise FilicError("--block-height-mm must be between 0 and 10 mm")
 
 
 def check_protocol(root: Path, record: dict[str, Any], command_noise_m: float | None,
                    friction_compensation: float | None, estimator: str | None = None,
-                   expert_version: int | None = None) -> None:
+                   expert_version: int | None = None, block_height_m: float | None = None) -> None:
     """FilicError when the recording ``record`` describes (one with attempts) was made with another DART command
-    noise (m), inner-loop friction feed-forward, wrench estimator or scripted-expert version than given; None does
-    not check that setting."""
+    noise (m), inner-loop friction feed-forward, wrench estimator, scripted-expert version or block height
+    perturbation (m) than given; None does not check that setting."""
     if not record.get("attempts"):
         return
     had_noise = float(record.get("command_noise_m") or 0.0)
@@ -96,6 +107,10 @@ def check_protocol(root: Path, record: dict[str, Any], command_noise_m: float | 
     if expert_version is not None and had_version != expert_version:
         raise FilicError(f"{root} was recorded by the scripted expert version {had_version}, this version's is "
                          f"{expert_version} (it notices touch differently): record into a new folder")
+    had_height = recorded_block_height(record)
+    if block_height_m is not None and had_height != block_height_m:
+        raise FilicError(f"{root} was recorded with --block-height-mm {1000 * had_height:g}, not "
+                         f"{1000 * block_height_m:g}: pass the same to resume or reuse it, or use another folder")
 
 
 def recorded_loop_friction_compensation(root: Path) -> float:
@@ -103,6 +118,13 @@ def recorded_loop_friction_compensation(root: Path) -> float:
     if not collection_path(root).exists():
         return 0.0
     return recorded_friction_compensation(load_collection(root))
+
+
+def recorded_loop_block_height(root: Path) -> float:
+    """The block height perturbation (m) a FILIC recording at ``root`` was made with (0 for other datasets)."""
+    if not collection_path(root).exists():
+        return 0.0
+    return recorded_block_height(load_collection(root))
 
 
 def recorded_loop_estimator(root: Path) -> str | None:

@@ -41,30 +41,32 @@ BELOW_FACE_M = 0.001
 
 
 def failure_outcome(final_tcp_m: Sequence[float], hole_xy_m: Sequence[float],
-                    start_tcp_m: Sequence[float] = PegInHoleConfig.start_tcp_m) -> str:
-    """One of ``OUTCOMES`` for a trial that ended with the peg tip at ``final_tcp_m`` (m, world)."""
+                    start_tcp_m: Sequence[float] = PegInHoleConfig.start_tcp_m,
+                    block_top_m: float = BLOCK_TOP_M) -> str:
+    """One of ``OUTCOMES`` for a trial that ended with the peg tip at ``final_tcp_m`` (m, world), the block's top
+    face at ``block_top_m`` (m, world)."""
     tip = np.asarray(final_tcp_m, dtype=float)
     hole = np.asarray(hole_xy_m, dtype=float)
     start = np.asarray(start_tcp_m, dtype=float)
     offset = np.abs(tip[:2] - hole)
     if np.linalg.norm(tip - start) < START_RADIUS_M:
         return NEVER_LEFT
-    if tip[2] <= BLOCK_TOP_M - BELOW_FACE_M and np.all(offset <= HOLE_HALF_M - PEG_HALF_M + 0.0005):
+    if tip[2] <= block_top_m - BELOW_FACE_M and np.all(offset <= HOLE_HALF_M - PEG_HALF_M + 0.0005):
         return IN_HOLE
-    if tip[2] > BLOCK_TOP_M + ABOVE_FACE_M:
+    if tip[2] > block_top_m + ABOVE_FACE_M:
         if np.all(offset <= HOLE_HALF_M):
             return HOVERING
         approach = hole - start[:2]
         along = float(np.dot(tip[:2] - hole, approach)) / max(float(np.linalg.norm(approach)), 1e-9)
         return PAST_HOLE if along > 0.0 else SHORT_OF_HOLE
-    if tip[2] > BLOCK_TOP_M - BELOW_FACE_M and np.all(offset <= BLOCK_HALF_M):
+    if tip[2] > block_top_m - BELOW_FACE_M and np.all(offset <= BLOCK_HALF_M):
         return ON_FACE
     return ELSEWHERE
 
 
 def failure_summary(per_trial: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Counts of each outcome over the failed trials that recorded their final pose (and their start pose,
-    ``start_tcp_m``; the task's default start otherwise), and for those on the block
+    ``start_tcp_m``, and block face height, ``block_top_m``; the task's defaults otherwise), and for those on the block
     face the median lateral miss and the mean miss vector (mm, world x/y, tip minus hole centre)."""
     counts = dict.fromkeys(OUTCOMES, 0)
     face_misses = []
@@ -72,7 +74,8 @@ def failure_summary(per_trial: Sequence[dict[str, Any]]) -> dict[str, Any]:
         if trial.get("success") or "final_tcp_m" not in trial or "hole_xy_m" not in trial:
             continue
         start = trial.get("start_tcp_m", PegInHoleConfig.start_tcp_m)  # the trial's own start where recorded
-        outcome = failure_outcome(trial["final_tcp_m"], trial["hole_xy_m"], start)
+        outcome = failure_outcome(trial["final_tcp_m"], trial["hole_xy_m"], start,
+                                  trial.get("block_top_m", BLOCK_TOP_M))
         counts[outcome] += 1
         if outcome == ON_FACE:
             face_misses.append(np.asarray(trial["final_tcp_m"][:2]) - np.asarray(trial["hole_xy_m"]))

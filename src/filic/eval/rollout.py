@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from filic.data.collection import recorded_estimator, recorded_friction_compensation
+from filic.data.collection import recorded_block_height, recorded_estimator, recorded_friction_compensation
 from filic.errors import FilicError
 from filic.estimation.estimators import METHODS
 from filic.eval.failures import failure_summary
@@ -90,6 +90,7 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
     if _CACHE.get("key") != key:
         from filic.policy.inference import FilicPolicy
         from filic.sim.env import EnvConfig, PegInHoleEnv
+        from filic.sim.tasks.peg_in_hole import PegInHoleConfig
 
         if _CACHE.get("env") is not None:  # close its renderer on this thread; left to the GC it may be freed
             _CACHE.pop("env").close()     # on another, where its GL context cannot be made current
@@ -101,8 +102,9 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
         compensation = (recorded_friction_compensation(policy.config.extra) if friction_compensation is None
                         else friction_compensation)
         method = recorded_estimator(policy.config.extra) if estimator is None else estimator
+        task = PegInHoleConfig(perturb_height_m=recorded_block_height(policy.config.extra))  # as trained
         env = PegInHoleEnv(EnvConfig(profile=profile, estimator=method, image_hw=(int(height), int(width)),
-                                     camera_supersample=supersample, friction_compensation=compensation))
+                                     camera_supersample=supersample, friction_compensation=compensation, task=task))
         first, _ = env.reset(seed=0)
         policy.check_features({k: {"shape": list(np.shape(v))} for k, v in first.items()},
                               what="the peg-in-hole environment")
@@ -145,6 +147,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         "final_tcp_m": [float(x) for x in info.get("tcp_true", np.zeros(3))],
         "hole_xy_m": [float(x) for x in info.get("hole_xy", np.zeros(2))],
         "start_tcp_m": [float(x) for x in env.cfg.task.start_tcp_m],
+        "block_top_m": float(env.task.block_top),
         "strip": None if success else strip,
         "trace": trace if job.trace else None,
     }

@@ -30,6 +30,7 @@ from filic.data.collection import (
     collection_path,
     early_touch_cue,
     load_collection,
+    recorded_block_height,
     recorded_estimator,
     recorded_friction_compensation,
 )
@@ -55,16 +56,27 @@ DEFAULT_FRICTION_COMPENSATION = 1.0
 # pos_jt 21/50 against 49/50 (docs/experiments.md, sixteenth session; the version-1 expert's touch cue changed
 # with it); with the version-2 expert, whose touch timing is the same on both, pos_ef 27/50 against 44/50.
 DEFAULT_ESTIMATOR = "inverse_dynamics"
+# Trainings at once on a machine without CUDA (``--train-jobs``): the three variants side by side, the cores shared
+# out (filic.policy.side_by_side). With CUDA one at a time, each with the whole device.
+DEFAULT_CPU_TRAIN_JOBS = 3
+
+
+def default_train_jobs(trainings: int) -> int:
+    """How many of ``trainings`` run side by side when ``--train-jobs`` is not given."""
+    import torch
+
+    return 1 if torch.cuda.is_available() else max(1, min(trainings, DEFAULT_CPU_TRAIN_JOBS))
 
 
 def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_size: str,
                    command_noise_mm: float | None = None, friction_compensation: float | None = None,
-                   estimator: str | None = None) -> dict[str, Any]:
+                   estimator: str | None = None, block_height_mm: float | None = None) -> dict[str, Any]:
     """Collect (or resume collecting) ``episodes`` expert demonstrations into ``root``.
 
     ``command_noise_mm`` (DART), ``friction_compensation`` and ``estimator`` are ``filic collect``'s recording
-    protocol; None takes a recording as it was made and records a new one with ``DEFAULT_COMMAND_NOISE_MM``,
-    ``DEFAULT_FRICTION_COMPENSATION`` and ``DEFAULT_ESTIMATOR``. A recording made with other settings than those
+    protocol, and ``block_height_mm`` its task (``filic collect --block-height-mm``); None takes a recording as it
+    was made and records a new one with ``DEFAULT_COMMAND_NOISE_MM``, ``DEFAULT_FRICTION_COMPENSATION``,
+    ``DEFAULT_ESTIMATOR`` and the fixed block. A recording made with other settings than those
     given is a FilicError, never silently reused or extended. A dataset FILIC did not record (episodes, no FILIC
     record) is used as it is: never appended to."""
     from filic.teleop.collect import main as collect_main
@@ -77,18 +89,20 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
             return {"episodes": found, "recorded_elsewhere": True}
     record = load_collection(root)
     check_protocol(root, record, None if command_noise_mm is None else command_noise_mm / 1000, friction_compensation,
-                   estimator)
+                   estimator, block_height_m=None if block_height_mm is None else block_height_mm / 1000)
     if record.get("attempts"):  # a resumed recording goes on as it was made
         command_noise_mm = 1000 * float(record.get("command_noise_m") or 0.0)
         friction_compensation = recorded_friction_compensation(record)
         estimator = recorded_estimator(record)
+        block_height_mm = 1000 * recorded_block_height(record)
     noise = DEFAULT_COMMAND_NOISE_MM if command_noise_mm is None else command_noise_mm
     compensation = DEFAULT_FRICTION_COMPENSATION if friction_compensation is None else friction_compensation
     if record.get("episodes", 0) >= episodes:
         return record
     collect_main(["--episodes", str(episodes), "--out", str(root), "--seed", str(seed), "--workers", str(workers),
                   "--image-size", image_size, "--command-noise-mm", f"{noise:g}",
-                  "--friction-compensation", f"{compensation:g}", "--estimator", estimator or DEFAULT_ESTIMATOR])
+                  "--friction-compensation", f"{compensation:g}", "--estimator", estimator or DEFAULT_ESTIMATOR,
+                  "--block-height-mm", f"{block_height_mm or 0.0:g}"])
     return load_collection(root)
 
 
@@ -97,18 +111,46 @@ def ensure_run(dataset: Path, run: Path, variant: str, preset: str, steps: int |
     """Train one variant (or resume / reuse a finished run)."""
     from filic.policy.train import main as train_main
 
-    metrics_path = run / "metrics.json"
-    if metrics_path.exists():
-        done = json.loads(metrics_path.read_text())
-        if steps is None or done.get("steps") == steps:
-            return _with_ema(run, done)
+    if _finished(run, steps):
+        return _with_ema(run, json.loads((run / "metrics.json").read_text()))
+    train_main(_train_args(dataset, run, variant, preset, steps, seed) + (extra or []))
+    return _with_ema(run, json.loads((run / "metrics.json").read_text()))
+
+
+def ensure_runs(dataset: Path, runs: Path, specs: list[tuple[str, str, int]], preset: str, steps: int | None,
+                jobs: int, threads: int | None) -> dict[str, dict[str, Any]]:
+    """Train (or resume / reuse) every (name, variant, seed) of ``specs`` into ``runs / name``.
+
+    ``jobs`` > 1: the unfinished ones side by side, ``jobs`` processes of ``threads`` torch threads each
+    (``filic.policy.side_by_side``); 1: one after another in this process (``threads``: None keeps torch's)."""
+    if jobs <= 1:
+        extra = [] if threads is None else ["--threads", str(threads)]
+        return {name: ensure_run(dataset, runs / name, v, preset, steps, seed, extra) for name, v, seed in specs}
+    from filic.policy.side_by_side import TrainJob, threads_per_job, train_side_by_side
+
+    total = steps if steps is not None else make_config(preset).steps
+    todo = [TrainJob(name, runs / name, tuple(_train_args(dataset, runs / name, v, preset, steps, seed)), total)
+            for name, v, seed in specs if not _finished(runs / name, steps)]
+    if todo:
+        train_side_by_side(todo, jobs, threads or threads_per_job(jobs))
+    return {name: _with_ema(runs / name, json.loads((runs / name / "metrics.json").read_text()))
+            for name, _, _ in specs}
+
+
+def _finished(run: Path, steps: int | None) -> bool:
+    """A run whose metrics.json says it finished (``steps`` of them, unless None)."""
+    path = run / "metrics.json"
+    return path.exists() and (steps is None or json.loads(path.read_text()).get("steps") == steps)
+
+
+def _train_args(dataset: Path, run: Path, variant: str, preset: str, steps: int | None, seed: int) -> list[str]:
+    """``filic train`` arguments of one table2 training (``--resume`` where it has checkpoints)."""
     args = ["--dataset", str(dataset), "--variant", variant, "--preset", preset, "--out", str(run), "--seed", str(seed)]
     if steps is not None:
         args += ["--steps", str(steps)]
     if (run / "checkpoints").exists():
         args.append("--resume")
-    train_main(args + (extra or []))
-    return _with_ema(run, json.loads(metrics_path.read_text()))
+    return args
 
 
 def _with_ema(run: Path, metrics: dict[str, Any]) -> dict[str, Any]:
@@ -364,7 +406,8 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                dataset: Path | None, image_size: str, ensemble_too: bool = True, seeds: int = 1,
                dagger_episodes: int = 0, action_steps: int = DEFAULT_ACTION_STEPS,
                command_noise_mm: float | None = None, friction_compensation: float | None = None,
-               estimator: str | None = None) -> dict[str, Any]:
+               estimator: str | None = None, train_jobs: int | None = None,
+               train_threads: int | None = None, block_height_mm: float | None = None) -> dict[str, Any]:
     t0 = time.perf_counter()
     previous = _previous_invocations(out / "metrics.json")
     stage_s: dict[str, float] = {}
@@ -377,12 +420,14 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
 
     data_root = dataset if dataset is not None else out / "dataset"
     collection = timed("collect", ensure_dataset, data_root, demos, seed, workers, image_size,
-                       command_noise_mm, friction_compensation, estimator)
-    runs: dict[str, dict[str, Any]] = {}
-    for k in range(seeds):
-        for v in VARIANTS:
-            name = v + seed_suffix(k)
-            runs[name] = timed(f"train {name}", ensure_run, data_root, out / "runs" / name, v, preset, steps, seed + k)
+                       command_noise_mm, friction_compensation, estimator, block_height_mm)
+    specs = [(v + seed_suffix(k), v, seed + k) for k in range(seeds) for v in VARIANTS]
+    jobs = default_train_jobs(len(specs)) if train_jobs is None else min(train_jobs, len(specs))
+    if jobs > 1 and train_threads is None:
+        from filic.policy.side_by_side import threads_per_job
+
+        train_threads = threads_per_job(jobs)
+    runs = timed("train", ensure_runs, data_root, out / "runs", specs, preset, steps, jobs, train_threads)
     results, ensembled = {}, {}
     for v in VARIANTS:
         names = [v + seed_suffix(k) for k in range(seeds)]
@@ -405,7 +450,8 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                                dagger_episodes, seed + k, workers, action_steps)
                 rollout_success.append(record["dagger"]["policy_success_rate"])
                 runs[f"{name}_dagger"] = timed(f"train {name}_dagger", ensure_run, out / "dagger" / name,
-                                               out / "runs" / f"{name}_dagger", v, preset, steps, seed + k)
+                                               out / "runs" / f"{name}_dagger", v, preset, steps, seed + k,
+                                               [] if train_threads is None else ["--threads", str(train_threads)])
                 evals.append(timed(f"eval {name}_dagger", ensure_eval, out / "runs" / f"{name}_dagger",
                                    out / "eval" / f"{name}_dagger", trials, workers, "chunk", action_steps))
             dagger["results"][v] = pool_evaluations(evals)
@@ -424,7 +470,8 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
               f"per training (the same trial seeds for every variant), identical seeds and hyperparameters, "
               f"{seeds} training seed(s) per variant{' (trials pooled over the seeds)' if seeds > 1 else ''}; "
               f"in the trials {_execution_words(action_steps)}"
-              f"{f', plus one DAgger round of {dagger_episodes} relabelled rollouts per training' if dagger else ''}. "
+              f"{f', plus one DAgger round of {dagger_episodes} relabelled rollouts per training' if dagger else ''}; "
+              f"{_training_words(jobs, train_threads)}. "
               f"Wall time of this invocation: {seconds / 60:.1f} min (minutes per stage: {ran}; stages already "
               f"finished in OUT are reused).{history}")
     _bar_chart(out / "table2.png", results, f"Table II in simulation ({preset} preset, {trials} trials each)",
@@ -434,11 +481,20 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                                "comparisons": comparisons, "trials": trials, "seeds": seeds, "seconds": seconds,
                                "invocations": invocations, "cue_leakage_r2": leak,
                                "paper": PAPER, "execution": "chunk", "action_steps": action_steps,
-                               "with_temporal_ensembling": ensembled,
+                               "with_temporal_ensembling": ensembled, "train_jobs": jobs,
+                               "train_threads": train_threads,
                                "dagger": dagger}
     write_metrics(out, metrics)
     write_json(out / "runs.json", runs)
     return metrics
+
+
+def _training_words(jobs: int, threads: int | None) -> str:
+    """How the trainings shared the machine (``--train-jobs``, ``--train-threads``), in words."""
+    each = "torch's default threads" if threads is None else f"{threads} torch thread{'s' if threads > 1 else ''}"
+    if jobs <= 1:
+        return f"trained one after another, with {each}"
+    return f"trained {jobs} side by side, each with {each}"
 
 
 def _execution_words(action_steps: int) -> str:
@@ -470,6 +526,9 @@ def recording_note(collection: dict[str, Any]) -> str:
     estimator = recorded_estimator(collection)
     if estimator != "inverse_dynamics":  # the paper's eq. 6
         note += f"; wrench estimator {estimator}"
+    height = recorded_block_height(collection)
+    if height:
+        note += f"; the block raised or lowered within +-{1000 * height:g} mm per episode (beyond the paper)"
     if early_touch_cue(collection):
         note += "; scripted expert version 1 (its force-only touch cue fired in the air under DART)"
     return note
@@ -519,6 +578,16 @@ def main(argv: list[str]) -> int:
                         help="the wrench estimator behind the recorded and the policies' observation.wrench (filic "
                              "collect --estimator; default: a given or finished recording's own, "
                              f"{DEFAULT_ESTIMATOR} for a new one)")
+    parser.add_argument("--block-height-mm", type=float, default=None, metavar="MM",
+                        help="the task's block raised or lowered within +-MM per episode, in the demonstrations and "
+                             "the trials (filic collect --block-height-mm; default: a given or finished "
+                             "recording's own, 0 for a new one: the paper's fixed block)")
+    parser.add_argument("--train-jobs", type=int, default=None, metavar="J",
+                        help="trainings run side by side, one process each (default: "
+                             f"{DEFAULT_CPU_TRAIN_JOBS} without CUDA, 1 with it)")
+    parser.add_argument("--train-threads", type=int, default=None, metavar="T",
+                        help="torch threads per training (default: the cores shared out over the side-by-side "
+                             "trainings, torch's own for one at a time); the weights depend on it in the last bits")
     parser.add_argument("--no-ensemble-eval", action="store_true",
                         help="skip the second evaluation with ACT's temporal ensembling")
     args = parser.parse_args(argv)
@@ -528,13 +597,17 @@ def main(argv: list[str]) -> int:
                          f"got {args.action_steps}")
     if args.demos < 3 or args.trials < 1 or args.seeds < 1 or args.dagger_episodes < 0:
         raise FilicError("--demos must be at least 3, --trials and --seeds at least 1, --dagger-episodes at least 0")
-    check_protocol_flags(args.command_noise_mm, args.friction_compensation)
+    if (args.train_jobs is not None and args.train_jobs < 1) or (args.train_threads is not None
+                                                                  and args.train_threads < 1):
+        raise FilicError("--train-jobs and --train-threads must be at least 1")
+    check_protocol_flags(args.command_noise_mm, args.friction_compensation, args.block_height_mm)
     image_size = args.image_size or ("240x320" if args.preset == "paper" else "96x128")
     out = prepare_out(args.out)
     m = run_table2(out, args.preset, args.demos, args.trials, args.steps, args.seed, args.workers,
                    Path(args.dataset) if args.dataset else None, image_size, not args.no_ensemble_eval,
                    args.seeds, args.dagger_episodes, args.action_steps, args.command_noise_mm,
-                   args.friction_compensation, args.estimator)
+                   args.friction_compensation, args.estimator, args.train_jobs, args.train_threads,
+                   args.block_height_mm)
     after = ""
     if m["dagger"]:
         after = "; after DAgger " + ", ".join(f"{v} {100 * m['dagger']['results'][v]['success_rate']:.0f}%"

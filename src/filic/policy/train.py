@@ -28,6 +28,7 @@ from torch.utils.data import DataLoader
 
 from filic.data.collection import (
     recorded_camera_supersample,
+    recorded_loop_block_height,
     recorded_loop_estimator,
     recorded_loop_friction_compensation,
 )
@@ -66,6 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cue-indices", default=None, help="channels of the cue to keep, e.g. 0,1,2 (force only)")
     p.add_argument("--image-size", default=None, help="HxW override, e.g. 96x128")
     p.add_argument("--device", default="auto", help="auto | cpu | cuda")
+    p.add_argument("--threads", type=int, default=None,
+                   help="torch CPU threads per process (default: torch's own, all cores); the trained weights "
+                        "depend on it in the last bits, so a run is reproduced with the same count")
     p.add_argument(
         "--set",
         action="append",
@@ -238,6 +242,10 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
     logging.basicConfig(level=logging.INFO if ctx.is_main else logging.WARNING, format="%(message)s")
     if ctx.world > 1 and ctx.device.type == "cpu" and "OMP_NUM_THREADS" not in os.environ:
         torch.set_num_threads(max(1, (os.cpu_count() or 1) // ctx.world))
+    if args.threads is not None:
+        if args.threads < 1:
+            raise FilicError(f"--threads must be at least 1, got {args.threads}")
+        torch.set_num_threads(args.threads)
     run = Path(args.out)
     ds = LeRobotDataset.open(args.dataset)
     state: dict[str, Any] = {}
@@ -261,6 +269,9 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
         compensation = recorded_loop_friction_compensation(ds.root)
         if compensation:  # the inner loop's friction feed-forward, so that `filic eval` runs the loop the same way
             cfg = dataclasses.replace(cfg, extra={**cfg.extra, "friction_compensation": compensation})
+        block_height = recorded_loop_block_height(ds.root)
+        if block_height:  # the task's block height perturbation, for `filic eval` to draw its trials the same way
+            cfg = dataclasses.replace(cfg, extra={**cfg.extra, "block_height_m": block_height})
         estimator = recorded_loop_estimator(ds.root)
         if estimator is not None:  # the wrench estimator behind observation.wrench, for `filic eval` to run the same
             cfg = dataclasses.replace(cfg, extra={**cfg.extra, "estimator": estimator})
@@ -414,6 +425,7 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
         "lr": cfg.lr,
         "ema_decay": cfg.ema_decay,
         "world_size": ctx.world,
+        "torch_threads": torch.get_num_threads(),
         "device": str(ctx.device),
         "backbone_weights": cfg.backbone_weights,
         "backbone_norm": cfg.backbone_norm,

@@ -91,7 +91,7 @@ class PegInHoleEnv(gym.Env):
                                            estimator_stiction=self.cfg.estimator_stiction))
         obs = self.loop.start()
         self.steps = 0
-        return self._observe(obs), {"hole_xy": hole, "success": False}
+        return self._observe(obs), {"hole_xy": hole, "block_top_m": self.task.block_top, "success": False}
 
     def step(self, action):
         if self.loop is None:
@@ -101,7 +101,8 @@ class PegInHoleEnv(gym.Env):
         tcp, _ = self.plant.tcp_pose()
         success = self.task.success(tcp)
         truncated = self.steps >= self.cfg.task.max_steps and not success
-        info = {"success": success, "tcp_true": tcp, "holding": obs.holding, "hole_xy": self.task.hole_xy.copy()}
+        info = {"success": success, "tcp_true": tcp, "holding": obs.holding, "hole_xy": self.task.hole_xy.copy(),
+                "block_top_m": self.task.block_top}
         return self._observe(obs), float(success), success, truncated, info
 
     def _observe(self, obs: Observation) -> dict[str, np.ndarray]:

@@ -80,6 +80,7 @@ class CollectJob:
     estimator: str
     command_noise_m: float = 0.0
     friction_compensation: float = 0.0
+    block_height_m: float = 0.0
 
 
 _ENV: Any = None
@@ -88,9 +89,11 @@ _ENV: Any = None
 def _worker_env(job: CollectJob) -> Any:
     global _ENV
     from filic.sim.env import EnvConfig, PegInHoleEnv
+    from filic.sim.tasks.peg_in_hole import PegInHoleConfig
 
     cfg = EnvConfig(profile=job.profile, estimator=job.estimator, image_hw=job.image_hw,
-                    friction_compensation=job.friction_compensation)
+                    friction_compensation=job.friction_compensation,
+                    task=PegInHoleConfig(perturb_height_m=job.block_height_m))
     if _ENV is None or _ENV.cfg != cfg:
         _ENV = PegInHoleEnv(cfg)
     return _ENV
@@ -138,6 +141,7 @@ def run_expert_attempt(job: CollectJob) -> dict[str, Any]:
         "frames": frames,
         "events": expert.events,
         "hole_xy": [float(x) for x in info["hole_xy"]],
+        "block_top_m": float(env.task.block_top),
     }
 
 
@@ -203,14 +207,16 @@ def open_writer(root: Path, image_hw: tuple[int, int], video: str | None) -> LeR
 def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_hw: tuple[int, int],
                      profile: str, estimator: str, max_attempt_factor: float = 1.5,
                      video: str | None = None, command_noise_m: float = 0.0,
-                     friction_compensation: float = 0.0) -> dict[str, Any]:
+                     friction_compensation: float = 0.0, block_height_m: float = 0.0) -> dict[str, Any]:
     """Record ``episodes`` successful expert demonstrations into ``root`` (resuming if it exists).
 
     ``command_noise_m`` > 0: DART (Laskey et al. 2017). The robot executes the expert's command plus Gaussian
     noise of this std (m, per axis, per tick, world frame); the recorded ``action`` stays the expert's command.
     The joint torque then shows the lead of a command that is not the label, so a policy cannot just copy it.
     ``friction_compensation``: the inner loop's Coulomb feed-forward (``filic.control.friction_compensation``),
-    kept in the record so that training and evaluation run the loop the same way."""
+    kept in the record so that training and evaluation run the loop the same way. ``block_height_m`` > 0: the
+    block is raised or lowered uniformly within +- this (m) each episode (``PegInHoleConfig.perturb_height_m``),
+    kept in the record so that evaluation draws its trials the same way."""
     from filic.sim.env import EnvConfig
     from filic.teleop.expert import EXPERT_VERSION
 
@@ -221,10 +227,12 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     _check_camera_model(root, record, supersample)
     record["attempts"] = [a for a in record["attempts"] if a["saved"] is False or a["episode"] < writer.num_episodes]
     previous_seconds = float(record.get("seconds") or 0.0)
-    check_protocol(root, record, command_noise_m, friction_compensation, estimator, EXPERT_VERSION)
+    check_protocol(root, record, command_noise_m, friction_compensation, estimator, EXPERT_VERSION, block_height_m)
     record.update(task="peg_in_hole", seed=seed, profile=profile, estimator=estimator, image_hw=list(image_hw),
                   camera_supersample=supersample, video=writer.video_quality, command_noise_m=command_noise_m,
                   friction_compensation=friction_compensation, expert_version=EXPERT_VERSION)
+    if block_height_m:  # absent: the fixed block (records from before the setting read the same)
+        record["block_height_m"] = block_height_m
     next_attempt = 1 + max((a["attempt"] for a in record["attempts"]), default=-1)
     max_attempts = int(np.ceil(episodes * max_attempt_factor)) + 3
     remaining = episodes - writer.num_episodes
@@ -232,7 +240,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
         writer.finalize()
         return record
     jobs = [CollectJob(a, seed + a, corrective_attempt(a), image_hw, profile, estimator, command_noise_m,
-                       friction_compensation) for a in range(next_attempt, max_attempts)]
+                       friction_compensation, block_height_m) for a in range(next_attempt, max_attempts)]
     bar = progress(range(remaining), desc="collect", total=remaining)
     bar_iter = iter(bar)
     try:
@@ -245,7 +253,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
                 episode = writer.save_episode(task=TASK_TEXT, extra={
                     "corrective": result["corrective"], "attempt": result["attempt"],
                     "events": [[name, int(step)] for name, step in result["events"]],
-                    "hole_xy": result["hole_xy"],
+                    "hole_xy": result["hole_xy"], "block_top_m": result["block_top_m"],
                 })
                 saved = True
                 next(bar_iter, None)
@@ -285,7 +293,7 @@ def collect_teleop(root: Path, episodes: int, device_name: str, image_hw: tuple[
     writer = open_writer(root, image_hw, video)
     record = load_collection(root)
     _check_camera_model(root, record, env.cfg.camera_supersample)
-    check_protocol(root, record, None, friction_compensation, estimator)
+    check_protocol(root, record, None, friction_compensation, estimator, block_height_m=0.0)
     record["camera_supersample"] = env.cfg.camera_supersample
     record["estimator"] = estimator
     record["friction_compensation"] = friction_compensation
@@ -378,12 +386,16 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--friction-compensation", type=float, default=0.0, metavar="C",
                         help="inner-loop Coulomb feed-forward, fraction 0..1 of the identified friction level "
                         "(default 0: the paper's law); training and evaluation then run the loop the same way")
+    parser.add_argument("--block-height-mm", type=float, default=0.0, metavar="MM",
+                        help="raise or lower the block uniformly within +-MM each episode, beyond the paper "
+                        "(default 0: its fixed block); evaluation then draws its trials the same way "
+                        "(scripted expert only)")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         raise FilicError("--episodes must be at least 1")
-    check_protocol_flags(args.command_noise_mm, args.friction_compensation)
-    if args.command_noise_mm and args.teleop:
-        raise FilicError("--command-noise-mm is for the scripted expert only")
+    check_protocol_flags(args.command_noise_mm, args.friction_compensation, args.block_height_mm)
+    if (args.command_noise_mm or args.block_height_mm) and args.teleop:
+        raise FilicError("--command-noise-mm and --block-height-mm are for the scripted expert only")
     if args.workers < 1:
         raise FilicError("--workers must be at least 1")
     from filic.estimation.estimators import METHODS
@@ -401,7 +413,8 @@ def main(argv: list[str]) -> int:
     else:
         record = collect_scripted(root, args.episodes, args.seed, args.workers, image_hw, args.profile,
                                   args.estimator, video=args.video, command_noise_m=args.command_noise_mm / 1000,
-                                  friction_compensation=args.friction_compensation)
+                                  friction_compensation=args.friction_compensation,
+                                  block_height_m=args.block_height_mm / 1000)
     size_mb = sum(p.stat().st_size for p in root.rglob("*") if p.is_file() and ".cache" not in p.parts) / 1e6
     record["dataset_size_mb"] = size_mb
     write_json(collection_path(root), record)

@@ -32,6 +32,7 @@ import numpy as np
 from filic.data.collection import (
     collection_path,
     load_collection,
+    recorded_block_height,
     recorded_estimator,
     recorded_expert_version,
     recorded_friction_compensation,
@@ -91,6 +92,7 @@ def run_relabelled_rollout(job: RolloutJob) -> dict[str, Any]:
         "frames": frames,
         "events": expert.events,
         "hole_xy": [float(x) for x in info["hole_xy"]],
+        "block_top_m": float(env.task.block_top),
         "final_tcp_m": [float(x) for x in info.get("tcp_true", np.zeros(3))],
         "label_gap_mm_median": 1000 * float(np.median(label_gap)),
     }
@@ -164,6 +166,10 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
         raise FilicError(f"{demos} was recorded by the scripted expert version {recorded_expert_version(record)}, "
                          f"the rollouts would be labelled by version {EXPERT_VERSION} (it notices touch "
                          "differently): record the demonstrations again")
+    trained_height, height_m = recorded_block_height(policy.config.extra), recorded_block_height(record)
+    if trained_height != height_m:
+        raise FilicError(f"the checkpoint was trained with the block height perturbed by +-{1000 * trained_height:g} "
+                         f"mm, {demos} was recorded with +-{1000 * height_m:g} mm")
     trained_on = recorded_estimator(policy.config.extra)
     if trained_on != estimator:
         raise FilicError(f"the checkpoint was trained on the {trained_on} estimate, {demos} was recorded with "
@@ -196,6 +202,7 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
                 episode = writer.save_episode(task=TASK_TEXT, extra={
                     "corrective": None, "dagger_round": dagger["round"], "dagger_rollout": result["rollout"],
                     "policy_success": result["policy_success"], "hole_xy": result["hole_xy"],
+                    "block_top_m": result["block_top_m"],
                     "events": [[name, int(step)] for name, step in result["events"]],
                 })
                 kept = {k: result[k] for k in ("rollout", "seed", "policy_success", "label_gap_mm_median")}

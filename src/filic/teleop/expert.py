@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from filic.sim.tasks.peg_in_hole import BLOCK_TOP_M, HOLE_BOTTOM_M, PegInHoleTask
+from filic.sim.tasks.peg_in_hole import PegInHoleTask
 
 OUTER_DT = 1.0 / 25.0
 # Kept in a recording's record (``expert_version``), so that a resumed recording is one expert's. 1 (records
@@ -103,17 +103,17 @@ class ScriptedExpert:
         if self.phase in ("approach", "align", "descend"):
             assert self.target is not None
             pressing = press > 1.5 or self.target[2] < tip[2] - 0.0015  # a light press is contact enough
-            self._contact_or_mouth(tip, touching=pressing and tip[2] < BLOCK_TOP_M + 0.0005)
+            self._contact_or_mouth(tip, touching=pressing and tip[2] < self.task.block_top + 0.0005)
 
     def _contact_or_mouth(self, tip: np.ndarray, touching: bool) -> None:
         """Search from the contact height when the peg, above the mouth, is ``touching`` the face; insert when
         it is 3 mm into the mouth."""
-        if tip[2] > BLOCK_TOP_M - 0.001:
+        if tip[2] > self.task.block_top - 0.001:
             if touching:
                 self.contact_z = float(tip[2])
                 self.phase = "search"
                 self._event("touch")
-        elif tip[2] < BLOCK_TOP_M - 0.003:
+        elif tip[2] < self.task.block_top - 0.003:
             self.phase = "insert"
             self._event("insertion")
 
@@ -139,14 +139,14 @@ class ScriptedExpert:
             self.target = np.array(tip, dtype=float)
         self._step += 1
         press = -float(wrench[2])  # > 0 when the robot pushes down
-        if self.phase in ("align", "descend") and tip[2] > BLOCK_TOP_M + 0.001:
+        if self.phase in ("align", "descend") and tip[2] > self.task.block_top + 0.001:
             # a person watches the peg, not the command: integrate the aiming error of the measured tip
             self._servo = np.clip(self._servo + 0.3 * (self.aim_xy - tip[:2]), -0.004, 0.004)
         aim = self.aim_xy + self._servo
         if self._following:
             self._observed_phase(tip, press)
         if self.phase == "approach":
-            hover = np.array([*aim, BLOCK_TOP_M + cfg.hover_m])
+            hover = np.array([*aim, self.task.block_top + cfg.hover_m])
             low = self._following and self.target[2] < hover[2]
             if low:  # a policy already below the hover height: come over the aim sideways, then descend
                 hover[2] = self.target[2]
@@ -160,18 +160,18 @@ class ScriptedExpert:
                 self._align_steps = 0
         elif self.phase == "align":  # sink slowly until the peg is over the aim point (or 0.4 s passed)
             self._align_steps += 1
-            z = BLOCK_TOP_M + cfg.hover_m - cfg.align_speed * OUTER_DT * self._align_steps
+            z = self.task.block_top + cfg.hover_m - cfg.align_speed * OUTER_DT * self._align_steps
             if self._following:  # never lift a command that is already lower; keep it sinking
                 z = min(z, float(self.target[2]) - cfg.align_speed * OUTER_DT)
             self.target = np.array([*aim, z])
             if np.linalg.norm(self.aim_xy - tip[:2]) < 0.0002 or self._align_steps >= 10:
                 self.phase = "descend"
         elif self.phase == "descend":
-            goal = np.array([*aim, HOLE_BOTTOM_M - 0.002])
+            goal = np.array([*aim, self.task.hole_bottom[2] - 0.002])
             self._move_towards(goal, cfg.descend_speed)
             lag = self.target[2] - tip[2]
             self._stalled = self._stalled + 1 if lag < -0.006 else 0
-            at_face = tip[2] < BLOCK_TOP_M + cfg.touch_height_m
+            at_face = tip[2] < self.task.block_top + cfg.touch_height_m
             self._contact_or_mouth(tip, touching=(press > cfg.touch_force_n and at_face) or self._stalled >= 3)
         elif self.phase == "search":
             assert self.contact_z is not None
@@ -195,14 +195,14 @@ class ScriptedExpert:
                     pull = 2 * cfg.search_speed * OUTER_DT
                     step_xy = back * min(1.0, pull / max(float(np.linalg.norm(back)), 1e-9))
             self.target = np.array([*(self.target[:2] + step_xy), self.contact_z - cfg.press_depth_m])
-            if tip[2] < BLOCK_TOP_M - 0.002:
+            if tip[2] < self.task.block_top - 0.002:
                 self.phase = "insert"
                 self._event("insertion")
         elif self.phase == "insert":
-            goal = np.array([*(self.task.hole_xy + self._servo), HOLE_BOTTOM_M - 0.002])
+            goal = np.array([*(self.task.hole_xy + self._servo), self.task.hole_bottom[2] - 0.002])
             self.target[:2] = goal[:2]
             self._move_towards(goal, cfg.insert_speed)
-            if press > 15.0 and tip[2] > BLOCK_TOP_M - 0.002:  # not in the mouth after all: back off, search
+            if press > 15.0 and tip[2] > self.task.block_top - 0.002:  # not in the mouth after all: back off, search
                 self.target[2] = tip[2] + 0.001
                 self.contact_z = float(tip[2])
                 self.phase = "search"

@@ -2,7 +2,10 @@
 
 The AIRBOT Play's tool is a 19 mm square peg (half-size 9.5 mm, 65 mm long; its tip is the TCP). On the desk
 (z = 0) stands a block with a 20 mm square hole: 0.5 mm clearance a side, 25 mm deep, top face at z = 40 mm.
-The hole centre is perturbed uniformly within +-1 mm in x and y each episode (seeded). The episode starts with
+The hole centre is perturbed uniformly within +-1 mm in x and y each episode (seeded). Beyond the paper,
+``perturb_height_m`` > 0 also raises or lowers the whole block uniformly within +-that each episode, so that the
+height at which the peg meets the face differs between episodes (0, the default, keeps the paper's fixed block;
+the draws of a 0 task are the same as before the setting existed). The episode starts with
 the TCP at (0.30, 0, 0.10) m, tool pointing down, so the hole is slightly below and in front of the peg.
 Only x, y, z are commanded; the orientation is held fixed by the IK.
 
@@ -16,6 +19,8 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+
+from filic.errors import FilicError
 
 PEG_HALF_M = 0.0095
 HOLE_HALF_M = 0.010
@@ -31,6 +36,7 @@ class PegInHoleConfig:
 
     hole_xy_m: tuple[float, float] = (0.36, 0.0)
     perturb_m: float = 0.001  # uniform +- in x and y
+    perturb_height_m: float = 0.0  # uniform +- of the block (its top face and the hole's bottom) in z
     start_tcp_m: tuple[float, float, float] = (0.30, 0.0, 0.10)
     success_xy_m: float = 0.005
     success_depth_m: float = 0.001
@@ -67,29 +73,40 @@ class PegInHoleTask:
         self.cfg = cfg
         self.model = model
         self.block = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "hole_block")
+        if not 0.0 <= cfg.perturb_height_m <= 0.01:
+            raise FilicError(f"the block height perturbation must be 0..10 mm, got {1000 * cfg.perturb_height_m:g} mm")
         self.hole_xy = np.array(cfg.hole_xy_m, dtype=float)
+        self.block_dz = 0.0  # this episode's block offset in z (m)
 
     def reset(self, rng: np.random.Generator) -> np.ndarray:
-        """Move the block to a perturbed hole centre; returns the hole centre (x, y) in m."""
+        """Move the block to a perturbed hole centre (and height); returns the hole centre (x, y) in m."""
         offset = rng.uniform(-self.cfg.perturb_m, self.cfg.perturb_m, 2)
         self.hole_xy = np.array(self.cfg.hole_xy_m) + offset
-        self.model.body_pos[self.block, :2] = self.hole_xy
+        h = self.cfg.perturb_height_m
+        self.block_dz = float(rng.uniform(-h, h)) if h > 0 else 0.0
+        self.model.body_pos[self.block] = [*self.hole_xy, self.block_dz]
         return self.hole_xy.copy()
+
+    @property
+    def block_top(self) -> float:
+        """Height of the block's top face this episode (m, world)."""
+        return BLOCK_TOP_M + self.block_dz
 
     @property
     def hole_top(self) -> np.ndarray:
         """Centre of the hole's mouth (m, world)."""
-        return np.array([self.hole_xy[0], self.hole_xy[1], BLOCK_TOP_M])
+        return np.array([self.hole_xy[0], self.hole_xy[1], self.block_top])
 
     @property
     def hole_bottom(self) -> np.ndarray:
-        return np.array([self.hole_xy[0], self.hole_xy[1], HOLE_BOTTOM_M])
+        return np.array([self.hole_xy[0], self.hole_xy[1], HOLE_BOTTOM_M + self.block_dz])
 
     def success(self, tcp_pos: np.ndarray) -> bool:
         """Peg tip inside the hole, within 5 mm of the axis and 1 mm of the bottom (true TCP position)."""
         xy_err = np.abs(np.asarray(tcp_pos[:2]) - self.hole_xy)
-        return bool(np.all(xy_err <= self.cfg.success_xy_m) and tcp_pos[2] <= HOLE_BOTTOM_M + self.cfg.success_depth_m)
+        return bool(np.all(xy_err <= self.cfg.success_xy_m)
+                    and tcp_pos[2] <= self.hole_bottom[2] + self.cfg.success_depth_m)
 
     def depth_in_hole(self, tcp_pos: np.ndarray) -> float:
         """How far the peg tip is below the hole's mouth (m; negative above it)."""
-        return float(BLOCK_TOP_M - tcp_pos[2])
+        return float(self.block_top - tcp_pos[2])
