@@ -286,6 +286,7 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         "profile": profile,
         "friction_compensation": friction_compensation,
         "estimator": estimator,
+        "block_height_m": recorded_block_height(loaded.config.extra),  # the task's, as trained
         "workers": workers,
         "execution": execution,
         "action_steps": action_steps,

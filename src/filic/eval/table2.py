@@ -14,6 +14,11 @@ The report gives both tables, and the gain of the round with its interval.
 The demonstrations are recorded with DART noise on the executed command (1.5 mm) and the inner loop's Coulomb
 friction feed-forward by default, both beyond the paper; ``--command-noise-mm 0 --friction-compensation 0`` is
 the paper's plain protocol, on which the open-loop execution (``--action-steps``) scored far lower here.
+``--block-height-mm MM`` (beyond the paper) raises or lowers the block within +-MM per episode, in the
+demonstrations and the trials, so that the height where the peg meets the face is not known in advance.
+
+Without CUDA the trainings run side by side, ``DEFAULT_CPU_TRAIN_JOBS`` processes with the cores shared out
+(``--train-jobs``, ``--train-threads``; ``filic.policy.side_by_side``); with CUDA one after another.
 """
 
 from __future__ import annotations
