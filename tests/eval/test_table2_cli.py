@@ -30,7 +30,8 @@ def test_table2_with_two_seeds_trains_each_variant_twice_and_pools(tmp_path: Pat
             assert json.loads((out / "runs" / name / "metrics.json").read_text())["torch_threads"] == m["train_threads"]
     report = (out / "report.md").read_text()
     assert "per seed" in report and "What each cue reveals" in report and "| weight EMA decay |" in report
-    assert "trained 3 side by side" in report
+    assert "trainings of this invocation 3 side by side" in report
+    assert f"| {m['train_threads']} |" in report  # each run's thread count in the training table
     assert any(m[v]["successes"] < 2 for v in ("pos", "pos_jt", "pos_ef")) == ("How the failures ended" in report)
     assert len(m["invocations"]) == 1
 
@@ -53,7 +54,7 @@ def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
     m = json.loads((out / "metrics.json").read_text())
     assert m["action_steps"] == 3
     assert (m["train_jobs"], m["train_threads"]) == (1, 1)
-    assert "trained one after another, with 1 torch thread" in (out / "report.md").read_text()
+    assert "trainings of this invocation one after another, with 1 torch thread" in (out / "report.md").read_text()
     assert "the block raised or lowered within +-2 mm per episode" in (out / "report.md").read_text()
     # the perturbed block goes from the recording into every checkpoint, and the trials draw it the same way
     for name in ("pos", "pos_ef_dagger"):

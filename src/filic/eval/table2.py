@@ -285,13 +285,14 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
     lines += ["", "## Training", "",
               "Served weights: the checkpoint's exponential moving average of the weights when the EMA decay is "
               "above 0 (`filic/policy/ema.py`), else the last optimiser step's. Validation scores the served weights.",
-              "", "| variant | steps | weight EMA decay | final train loss | final val loss | minutes |",
-              "|---|---|---|---|---|---|"]
+              "", "| variant | steps | weight EMA decay | final train loss | final val loss | minutes | "
+              "torch threads |", "|---|---|---|---|---|---|---|"]
     for v, m in runs.items():
         minutes = m.get("total_train_seconds", m.get("seconds", 0)) / 60
         ema = m.get("ema_decay") or 0.0
+        threads = m.get("torch_threads") or "-"  # runs from before it was recorded
         lines.append(f"| {v} | {m.get('steps')} | {ema:g} | {m.get('final_train_loss', float('nan')):.4f} | "
-                     f"{m.get('final_val_loss', float('nan')):.4f} | {minutes:.1f} |")
+                     f"{m.get('final_val_loss', float('nan')):.4f} | {minutes:.1f} | {threads} |")
     lines += ["", "![Table II](table2.png)", ""]
     path = out / "report.md"
     path.write_text("\n".join(lines))
@@ -498,8 +499,8 @@ def _training_words(jobs: int, threads: int | None) -> str:
     """How the trainings shared the machine (``--train-jobs``, ``--train-threads``), in words."""
     each = "torch's default threads" if threads is None else f"{threads} torch thread{'s' if threads > 1 else ''}"
     if jobs <= 1:
-        return f"trained one after another, with {each}"
-    return f"trained {jobs} side by side, each with {each}"
+        return f"trainings of this invocation one after another, with {each}"
+    return f"trainings of this invocation {jobs} side by side, each with {each}"
 
 
 def _execution_words(action_steps: int) -> str:
