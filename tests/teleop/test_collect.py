@@ -89,13 +89,13 @@ def test_friction_compensation_is_recorded_and_kept_on_resume(tmp_path, capsys):
 
 def test_block_height_perturbation_is_recorded_per_episode_and_kept_on_resume(tmp_path, capsys):
     """--block-height-mm: each episode's block top is recorded, within +- the setting; a resume must pass the same."""
-    from filic.data.collection import recorded_loop_block_height
+    from filic.data.collection import load_collection, recorded_block_height
     from filic.sim.tasks.peg_in_hole import BLOCK_TOP_M
 
     root = tmp_path / "bh"
     args = ["collect", "--episodes", "3", "--workers", "1", "--image-size", "32x48", "--out", str(root)]
     assert main([*args, "--block-height-mm", "3"]) == 0
-    assert recorded_loop_block_height(root) == 0.003
+    assert recorded_block_height(load_collection(root)) == 0.003
     ds = LeRobotDataset.open(root)
     tops = [ds.episode_meta(e)["block_top_m"] for e in range(ds.num_episodes)]
     assert len(set(tops)) == 3 and all(abs(t - BLOCK_TOP_M) <= 0.003 for t in tops)

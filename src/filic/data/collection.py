@@ -120,20 +120,6 @@ def recorded_loop_friction_compensation(root: Path) -> float:
     return recorded_friction_compensation(load_collection(root))
 
 
-def recorded_loop_block_height(root: Path) -> float:
-    """The block height perturbation (m) a FILIC recording at ``root`` was made with (0 for other datasets)."""
-    if not collection_path(root).exists():
-        return 0.0
-    return recorded_block_height(load_collection(root))
-
-
-def recorded_loop_estimator(root: Path) -> str | None:
-    """The wrench estimator a FILIC recording at ``root`` was made with (None for other datasets)."""
-    if not collection_path(root).exists():
-        return None
-    return recorded_estimator(load_collection(root))
-
-
 def recorded_camera_supersample(root: Path) -> int | None:
     """Camera samples per pixel a FILIC recording was rendered with, or None for a dataset FILIC did not record."""
     if not collection_path(root).exists():

@@ -27,10 +27,12 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
 
 from filic.data.collection import (
-    recorded_camera_supersample,
-    recorded_loop_block_height,
-    recorded_loop_estimator,
-    recorded_loop_friction_compensation,
+    camera_supersample_of,
+    collection_path,
+    load_collection,
+    recorded_block_height,
+    recorded_estimator,
+    recorded_friction_compensation,
 )
 from filic.data.lerobot import LeRobotDataset
 from filic.errors import FilicError
@@ -263,18 +265,16 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
             raise FilicError(f"{run} already holds a training run; pass --resume or choose another --out")
         base = make_config(args.preset or "cpu", args.variant or "pos_ef", **_overrides(args))
         cfg = config_for_dataset(base, ds.features, ds.camera_keys)
-        supersample = recorded_camera_supersample(ds.root)
-        if supersample is not None:  # the simulated cameras' model, so that `filic eval` renders the same way
-            cfg = dataclasses.replace(cfg, extra={**cfg.extra, "camera_supersample": supersample})
-        compensation = recorded_loop_friction_compensation(ds.root)
-        if compensation:  # the inner loop's friction feed-forward, so that `filic eval` runs the loop the same way
-            cfg = dataclasses.replace(cfg, extra={**cfg.extra, "friction_compensation": compensation})
-        block_height = recorded_loop_block_height(ds.root)
-        if block_height:  # the task's block height perturbation, for `filic eval` to draw its trials the same way
-            cfg = dataclasses.replace(cfg, extra={**cfg.extra, "block_height_m": block_height})
-        estimator = recorded_loop_estimator(ds.root)
-        if estimator is not None:  # the wrench estimator behind observation.wrench, for `filic eval` to run the same
-            cfg = dataclasses.replace(cfg, extra={**cfg.extra, "estimator": estimator})
+        # a FILIC recording's simulation settings, so that `filic eval` renders, runs the loop and draws its trials
+        # the same way (other datasets add nothing): the record read once
+        record = load_collection(ds.root) if collection_path(ds.root).exists() else None
+        if record is not None:
+            extra = {"camera_supersample": camera_supersample_of(record), "estimator": recorded_estimator(record)}
+            if recorded_friction_compensation(record):
+                extra["friction_compensation"] = recorded_friction_compensation(record)
+            if recorded_block_height(record):
+                extra["block_height_m"] = recorded_block_height(record)
+            cfg = dataclasses.replace(cfg, extra={**cfg.extra, **extra})
         seed = args.seed
         torch.manual_seed(seed)
         model = FilicModel(cfg)
