@@ -84,16 +84,19 @@ def test_eval_renders_the_cameras_as_the_training_data_was_rendered(tiny_run, tm
     from filic.policy import checkpoint as ckpt
 
     step = ckpt.resolve(tiny_run)
-    assert json.loads((step / ckpt.CONFIG_FILE).read_text())["extra"]["camera_supersample"] == 2
+    from filic.sim.env import wrist_fovy_of_robot
+
+    extra = json.loads((step / ckpt.CONFIG_FILE).read_text())["extra"]
+    assert extra["camera_supersample"] == 2 and extra["wrist_fovy_deg"] == wrist_fovy_of_robot()
     _, env = rollout.worker_setup(str(tiny_run), "default", "torch", False)
-    assert env.cameras.supersample == 2
+    assert env.cameras.supersample == 2 and env.wrist_fovy_deg == wrist_fovy_of_robot()
     old = tmp_path / "old"
     shutil.copytree(step, old)
     config = json.loads((old / ckpt.CONFIG_FILE).read_text())
-    del config["extra"]["camera_supersample"]
+    del config["extra"]["camera_supersample"], config["extra"]["wrist_fovy_deg"]
     (old / ckpt.CONFIG_FILE).write_text(json.dumps(config))
     _, env = rollout.worker_setup(str(old), "default", "torch", False)
-    assert env.cameras.supersample == 1
+    assert env.cameras.supersample == 1 and env.wrist_fovy_deg == 75.0  # the wrist camera before the setting
     rollout._CACHE.clear()
 
 
@@ -148,6 +151,12 @@ def test_dagger_refuses_a_policy_trained_on_another_estimate(tiny_run, tmp_path,
     assert main(["dagger", "--checkpoint", str(step), "--demos", str(tiny_run.parent / "ds"), "--out",
                  str(tmp_path / "d"), "--episodes", "1", "--workers", "1", "--backend", "torch"]) == 2
     assert "trained on the momentum_observer estimate" in capsys.readouterr().err
+    # nor one trained on the frames of another wrist camera
+    config["extra"].update(estimator="inverse_dynamics", wrist_fovy_deg=config["extra"]["wrist_fovy_deg"] + 10)
+    (step / ckpt.CONFIG_FILE).write_text(json.dumps(config))
+    assert main(["dagger", "--checkpoint", str(step), "--demos", str(tiny_run.parent / "ds"), "--out",
+                 str(tmp_path / "d2"), "--episodes", "1", "--workers", "1", "--backend", "torch"]) == 2
+    assert "deg wrist camera" in capsys.readouterr().err
     # demonstrations of an earlier scripted expert are not extended with the labels of this one
     from filic.data.collection import COLLECTION_PATH
 

@@ -126,3 +126,22 @@ def test_camera_supersample_out_of_range_is_an_error(env):
 
     with pytest.raises(FilicError, match="supersample"):
         CameraRig(env.plant.model, ("eye_arm",), 32, 48, supersample=0)
+
+
+def test_wrist_camera_field_of_view_is_set_per_environment(env):
+    """``wrist_fovy_deg`` narrows the wrist camera only (the side camera's picture stays); None keeps the robot
+    file's; an impossible angle is a one-line error."""
+    from filic.sim.env import wrist_fovy_of_robot
+
+    assert env.wrist_fovy_deg == wrist_fovy_of_robot()  # None: the robot file's
+    narrow = PegInHoleEnv(EnvConfig(image_hw=(32, 48), wrist_fovy_deg=30.0, calibrate=False))
+    try:
+        assert narrow.wrist_fovy_deg == 30.0
+        a, _ = env.reset(seed=4)
+        b, _ = narrow.reset(seed=4)
+        np.testing.assert_array_equal(a["observation.images.eye_side"], b["observation.images.eye_side"])
+        assert np.abs(a["observation.images.eye_arm"].astype(int) - b["observation.images.eye_arm"]).mean() > 5
+    finally:
+        narrow.close()
+    with pytest.raises(FilicError, match="field of view"):
+        PegInHoleEnv(EnvConfig(render=False, calibrate=False, wrist_fovy_deg=0.0))

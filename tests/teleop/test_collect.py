@@ -45,6 +45,16 @@ def test_collect_small_dataset_and_resume(tmp_path, capsys):
     assert main([*args[:2], "4", *args[3:]]) == 2
     assert "recorded by the scripted expert version 1, this version's is 2" in capsys.readouterr().err
     assert LeRobotDataset.open(root).num_episodes == 3
+    # nor one whose wrist camera had another field of view (recordings from before the setting: 75 deg)
+    from filic.sim.env import wrist_fovy_of_robot
+
+    record["expert_version"] = 2
+    assert record["wrist_fovy_deg"] == wrist_fovy_of_robot()
+    record["wrist_fovy_deg"] = wrist_fovy_of_robot() + 10
+    (root / "meta" / "filic_collection.json").write_text(json.dumps(record))
+    assert main([*args[:2], "4", *args[3:]]) == 2
+    assert "deg field of view" in capsys.readouterr().err
+    assert LeRobotDataset.open(root).num_episodes == 3
 
 
 def test_dart_executes_noisy_commands_and_records_the_experts(tmp_path, capsys):

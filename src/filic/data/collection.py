@@ -39,6 +39,16 @@ def camera_supersample_of(record: dict[str, Any]) -> int:
     return int(record.get("camera_supersample", 1))
 
 
+# The wrist camera's vertical field of view (deg) of recordings from before the setting was recorded
+LEGACY_WRIST_FOVY_DEG = 75.0
+
+
+def wrist_fovy_of(record: dict[str, Any]) -> float:
+    """The wrist camera's vertical field of view (deg) a recording, or a policy config's ``extra`` copied from one,
+    was rendered with (75 for those from before the setting)."""
+    return float(record.get("wrist_fovy_deg", LEGACY_WRIST_FOVY_DEG))
+
+
 def recorded_friction_compensation(record: dict[str, Any]) -> float:
     """The inner loop's Coulomb feed-forward (fraction of the identified level) that a recording, or a policy
     config's ``extra`` copied from one, was made with; 0 (off) for those from before the setting."""

@@ -30,7 +30,12 @@ from typing import Any
 
 import numpy as np
 
-from filic.data.collection import recorded_block_height, recorded_estimator, recorded_friction_compensation
+from filic.data.collection import (
+    recorded_block_height,
+    recorded_estimator,
+    recorded_friction_compensation,
+    wrist_fovy_of,
+)
 from filic.errors import FilicError
 from filic.estimation.estimators import METHODS
 from filic.eval.failures import failure_summary
@@ -97,14 +102,16 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
 
         policy = FilicPolicy.load(checkpoint, backend=backend, ensemble=ensemble, action_steps=action_steps)
         height, width = image_hw or policy.config.image_size
-        # render as the training data was rendered (checkpoints from before the setting saw point sampling)
+        # render as the training data was rendered (checkpoints from before the settings saw point sampling and a
+        # 75 deg wrist camera)
         supersample = int(policy.config.extra.get("camera_supersample", 1))
         compensation = (recorded_friction_compensation(policy.config.extra) if friction_compensation is None
                         else friction_compensation)
         method = recorded_estimator(policy.config.extra) if estimator is None else estimator
         task = PegInHoleConfig(perturb_height_m=recorded_block_height(policy.config.extra))  # as trained
         env = PegInHoleEnv(EnvConfig(profile=profile, estimator=method, image_hw=(int(height), int(width)),
-                                     camera_supersample=supersample, friction_compensation=compensation, task=task))
+                                     camera_supersample=supersample, wrist_fovy_deg=wrist_fovy_of(policy.config.extra),
+                                     friction_compensation=compensation, task=task))
         first, _ = env.reset(seed=0)
         policy.check_features({k: {"shape": list(np.shape(v))} for k, v in first.items()},
                               what="the peg-in-hole environment")

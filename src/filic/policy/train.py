@@ -33,6 +33,7 @@ from filic.data.collection import (
     recorded_block_height,
     recorded_estimator,
     recorded_friction_compensation,
+    wrist_fovy_of,
 )
 from filic.data.lerobot import LeRobotDataset
 from filic.errors import FilicError
@@ -269,7 +270,8 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
         # the same way (other datasets add nothing): the record read once
         record = load_collection(ds.root) if collection_path(ds.root).exists() else None
         if record is not None:
-            extra = {"camera_supersample": camera_supersample_of(record), "estimator": recorded_estimator(record)}
+            extra = {"camera_supersample": camera_supersample_of(record), "wrist_fovy_deg": wrist_fovy_of(record),
+                     "estimator": recorded_estimator(record)}
             if recorded_friction_compensation(record):
                 extra["friction_compensation"] = recorded_friction_compensation(record)
             if recorded_block_height(record):

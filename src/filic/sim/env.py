@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 
 from filic.control.ik import IKSolver
@@ -42,8 +43,18 @@ class EnvConfig:
     render: bool = True
     calibrate: bool = True  # calibrate the estimator on the plant (torque scale + friction) at start-up
     friction_compensation: float = 0.0  # inner-loop Coulomb feed-forward, fraction of the identified level
+    wrist_fovy_deg: float | None = None  # the wrist camera's vertical field of view (deg); None: the robot file's
     estimator_stiction: bool = False  # the estimator's static friction band (filic.estimation.estimators)
     task: PegInHoleConfig = field(default_factory=PegInHoleConfig)
+
+
+def wrist_fovy_of_robot(robot: str = "airbot_play") -> float:
+    """The vertical field of view (deg) of the wrist camera ``eye_arm`` in the robot file of ``robot``."""
+    model = mujoco.MjModel.from_xml_path(str(RobotConfig.load(robot).mjcf))
+    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "eye_arm")
+    if cam < 0:
+        raise FilicError(f"robot {robot!r} has no wrist camera eye_arm")
+    return float(model.cam_fovy[cam])
 
 
 class PegInHoleEnv(gym.Env):
@@ -52,6 +63,8 @@ class PegInHoleEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
 
     def __init__(self, config: EnvConfig = EnvConfig()) -> None:
+        if config.wrist_fovy_deg is not None and not 1.0 <= config.wrist_fovy_deg <= 170.0:
+            raise FilicError(f"the wrist camera's field of view must be 1 to 170 deg, got {config.wrist_fovy_deg:g}")
         self.cfg = config
         self.robot = RobotConfig.load(config.robot)
         self.plant = Plant(self.robot, profile=config.profile, scene=self.robot.mjcf.parent / "scene.xml",
@@ -64,6 +77,9 @@ class PegInHoleEnv(gym.Env):
             raise FilicError(f"start pose {config.task.start_tcp_m} is out of reach")
         self.q_start = start.q
         self.calibration = calibrate_plant(self.robot, config.profile) if config.calibrate else None
+        self._wrist_cam = mujoco.mj_name2id(self.plant.model, mujoco.mjtObj.mjOBJ_CAMERA, "eye_arm")
+        if config.wrist_fovy_deg is not None:
+            self.plant.model.cam_fovy[self._wrist_cam] = config.wrist_fovy_deg
         h, w = config.image_hw
         self.cameras = (CameraRig(self.plant.model, CAMERAS, h, w, config.camera_supersample) if config.render
                         else None)
@@ -76,10 +92,14 @@ class PegInHoleEnv(gym.Env):
             "observation.wrench": gym.spaces.Box(-np.inf, np.inf, shape=(6,), dtype=np.float64),
         })
 
+    @property
+    def wrist_fovy_deg(self) -> float:
+        """The wrist camera's vertical field of view (deg) this environment renders with."""
+        return float(self.plant.model.cam_fovy[self._wrist_cam])
+
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         self._rng = np.random.default_rng(seed)
-        import mujoco
 
         mujoco.mj_resetData(self.plant.model, self.plant.data)
         self.plant.reseed(0 if seed is None else seed)

@@ -30,6 +30,7 @@ from filic.data.collection import (
     check_protocol_flags,
     collection_path,
     load_collection,
+    wrist_fovy_of,
 )
 from filic.errors import FilicError
 from filic.outputs import progress, summary, write_json
@@ -145,11 +146,15 @@ def run_expert_attempt(job: CollectJob) -> dict[str, Any]:
     }
 
 
-def _check_camera_model(root: Path, record: dict[str, Any], supersample: int) -> None:
-    """FilicError when resuming a recording made with another camera model than ``supersample``."""
+def _check_camera_model(root: Path, record: dict[str, Any], supersample: int, wrist_fovy_deg: float) -> None:
+    """FilicError when resuming a recording made with another camera model than ``supersample`` samples per
+    pixel and a wrist camera of ``wrist_fovy_deg`` (deg, vertical)."""
     if record["attempts"] and camera_supersample_of(record) != supersample:
         raise FilicError(f"{root} was recorded with camera supersample {camera_supersample_of(record)}, "
                          f"this version renders with {supersample}: record into a new folder")
+    if record["attempts"] and wrist_fovy_of(record) != wrist_fovy_deg:
+        raise FilicError(f"{root} was recorded with a wrist camera of {wrist_fovy_of(record):g} deg field of view, "
+                         f"the robot file's is {wrist_fovy_deg:g} deg: record into a new folder")
 
 
 def _save_collection(root: Path, record: dict[str, Any], seconds: float) -> None:
@@ -217,20 +222,21 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     kept in the record so that training and evaluation run the loop the same way. ``block_height_m`` > 0: the
     block is raised or lowered uniformly within +- this (m) each episode (``PegInHoleConfig.perturb_height_m``),
     kept in the record so that evaluation draws its trials the same way."""
-    from filic.sim.env import EnvConfig
+    from filic.sim.env import EnvConfig, wrist_fovy_of_robot
     from filic.teleop.expert import EXPERT_VERSION
 
     t0 = time.perf_counter()
     writer = open_writer(root, image_hw, video)
     record = load_collection(root)
-    supersample = EnvConfig().camera_supersample
-    _check_camera_model(root, record, supersample)
+    supersample, fovy = EnvConfig().camera_supersample, wrist_fovy_of_robot(EnvConfig().robot)
+    _check_camera_model(root, record, supersample, fovy)
     record["attempts"] = [a for a in record["attempts"] if a["saved"] is False or a["episode"] < writer.num_episodes]
     previous_seconds = float(record.get("seconds") or 0.0)
     check_protocol(root, record, command_noise_m, friction_compensation, estimator, EXPERT_VERSION, block_height_m)
     record.update(task="peg_in_hole", seed=seed, profile=profile, estimator=estimator, image_hw=list(image_hw),
-                  camera_supersample=supersample, video=writer.video_quality, command_noise_m=command_noise_m,
-                  friction_compensation=friction_compensation, expert_version=EXPERT_VERSION)
+                  camera_supersample=supersample, wrist_fovy_deg=fovy, video=writer.video_quality,
+                  command_noise_m=command_noise_m, friction_compensation=friction_compensation,
+                  expert_version=EXPERT_VERSION)
     if block_height_m:  # absent: the fixed block (records from before the setting read the same)
         record["block_height_m"] = block_height_m
     next_attempt = 1 + max((a["attempt"] for a in record["attempts"]), default=-1)
@@ -292,9 +298,10 @@ def collect_teleop(root: Path, episodes: int, device_name: str, image_hw: tuple[
     viewer = _contact_viewer(env)
     writer = open_writer(root, image_hw, video)
     record = load_collection(root)
-    _check_camera_model(root, record, env.cfg.camera_supersample)
+    _check_camera_model(root, record, env.cfg.camera_supersample, env.wrist_fovy_deg)
     check_protocol(root, record, None, friction_compensation, estimator, block_height_m=0.0)
     record["camera_supersample"] = env.cfg.camera_supersample
+    record["wrist_fovy_deg"] = env.wrist_fovy_deg
     record["estimator"] = estimator
     record["friction_compensation"] = friction_compensation
     record["video"] = writer.video_quality

@@ -36,6 +36,7 @@ from filic.data.collection import (
     recorded_estimator,
     recorded_expert_version,
     recorded_friction_compensation,
+    wrist_fovy_of,
 )
 from filic.errors import FilicError
 from filic.eval.rollout import DEFAULT_ACTION_STEPS
@@ -162,6 +163,10 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     if supersample != int(record.get("camera_supersample", 1)):
         raise FilicError(f"the checkpoint was trained on frames rendered with camera supersample {supersample}, "
                          f"{demos} with {record.get('camera_supersample', 1)}")
+    trained_fovy, fovy = wrist_fovy_of(policy.config.extra), wrist_fovy_of(record)
+    if trained_fovy != fovy:
+        raise FilicError(f"the checkpoint was trained on frames of a {trained_fovy:g} deg wrist camera, {demos} was "
+                         f"recorded with {fovy:g} deg")
     if recorded_expert_version(record) != EXPERT_VERSION:
         raise FilicError(f"{demos} was recorded by the scripted expert version {recorded_expert_version(record)}, "
                          f"the rollouts would be labelled by version {EXPERT_VERSION} (it notices touch "
