@@ -76,6 +76,18 @@ def test_eval_action_steps(tiny_run, tmp_path):
                      *bad]) == 2
 
 
+def test_eval_with_the_contact_search(tiny_run, tmp_path):
+    """--contact-search-mm is recorded, with each trial's ticks of search (the search itself: tests/control)."""
+    out = tmp_path / "cs"
+    assert main(["eval", "--checkpoint", str(tiny_run), "--trials", "1", "--out", str(out), "--workers", "1",
+                 "--contact-search-mm", "1.5", "--backend", "torch", "--trace", "0"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["contact_search_mm"] == 1.5 and isinstance(metrics["per_trial"][0]["search_ticks"], int)
+    for bad in ("-1", "20"):
+        assert main(["eval", "--checkpoint", str(tiny_run), "--trials", "1", "--out", str(tmp_path / "b"),
+                     "--contact-search-mm", bad]) == 2
+
+
 def test_eval_renders_the_cameras_as_the_training_data_was_rendered(tiny_run, tmp_path):
     """The checkpoint remembers the recording's camera model; one from before the setting gets point sampling."""
     import shutil

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from filic.control.contact_search import ContactSearch, ContactSearchConfig
 from filic.data.collection import (
     recorded_block_height,
     recorded_estimator,
@@ -64,6 +65,7 @@ class TrialJob:
     friction_compensation: float | None = None  # None: as the policy's demonstrations were recorded
     action_steps: int = DEFAULT_ACTION_STEPS  # chunk execution: targets executed open loop per forward pass
     estimator: str | None = None  # None: the wrench estimator the policy's demonstrations were recorded with
+    contact_search_m: float = 0.0  # > 0: the contact search's wiggle amplitude (m; filic.control.contact_search)
 
 
 _CACHE: dict[str, Any] = {}
@@ -131,8 +133,11 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     info: dict[str, Any] = {"success": False}
     steps = 0
     trace: list[list[float]] = []
+    search = ContactSearch(ContactSearchConfig(amplitude_m=job.contact_search_m)) if job.contact_search_m else None
     for steps in range(1, env.cfg.task.max_steps + 1):
         action = policy.act(obs)
+        if search is not None:  # the executed (and traced) target: the policy's, wiggled while stuck under a press
+            action = search.apply(action, obs["observation.state"], obs["observation.wrench"])
         if job.trace:
             trace.append([(steps - 1) / 25.0, *obs["observation.state"][:3], *np.asarray(action)[:3],
                           *obs["observation.wrench"][:3], *obs["observation.wrench_true"][:3]])
@@ -155,6 +160,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         "hole_xy_m": [float(x) for x in info.get("hole_xy", np.zeros(2))],
         "start_tcp_m": [float(x) for x in env.cfg.task.start_tcp_m],
         "block_top_m": float(env.task.block_top),
+        "search_ticks": search.active_ticks if search is not None else 0,
         "strip": None if success else strip,
         "trace": trace if job.trace else None,
     }
@@ -233,10 +239,11 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
              profile: str = "default", backend: str = "auto", max_strips: int = 10,
              execution: str = "chunk", trace_trials: tuple[int, ...] = (),
              friction_compensation: float | None = None, action_steps: int | None = None,
-             estimator: str | None = None) -> dict[str, Any]:
+             estimator: str | None = None, contact_search_m: float = 0.0) -> dict[str, Any]:
     """Run ``trials`` seeded trials (in ``workers`` processes); writes failures (and ``OUT/traces/`` of the
     trials in ``trace_trials``) and returns the metrics. ``friction_compensation``, ``estimator`` None: as
-    recorded.
+    recorded. ``contact_search_m`` > 0: the targets are wiggled by this amplitude (m) while the tool is pressed
+    and stuck (``filic.control.contact_search``; 0: the policy's targets as they are).
     ``action_steps``: with ``chunk`` execution, the chunk's targets executed open loop per forward pass (None:
     ``DEFAULT_ACTION_STEPS``; temporal ensembling takes only 1)."""
     checkpoint = str(checkpoint)
@@ -256,11 +263,14 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         estimator = recorded_estimator(loaded.config.extra)
     if estimator not in METHODS:
         raise FilicError(f"unknown estimator {estimator!r} (known: {', '.join(METHODS)})")
+    if contact_search_m:
+        ContactSearchConfig(amplitude_m=contact_search_m).validate()
     bad = sorted(i for i in trace_trials if not 0 <= i < trials)
     if bad:
         raise FilicError(f"trial {bad[0]} cannot be traced: the trials are 0..{trials - 1}")
     jobs = [TrialJob(checkpoint, i, seed + i, profile, backend, ensemble, trace=i in trace_trials,
-                     friction_compensation=friction_compensation, action_steps=action_steps, estimator=estimator)
+                     friction_compensation=friction_compensation, action_steps=action_steps, estimator=estimator,
+                     contact_search_m=contact_search_m)
             for i in range(trials)]
     t0 = time.perf_counter()
     results: list[dict[str, Any]] = []
@@ -297,6 +307,7 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         "workers": workers,
         "execution": execution,
         "action_steps": action_steps,
+        "contact_search_mm": 1000 * contact_search_m,
         "seconds": time.perf_counter() - t0,
         "per_trial": results,
     }
@@ -324,6 +335,10 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--estimator", default=None, choices=METHODS,
                         help="the wrench estimator of the loop (default: the one the policy's demonstrations were "
                              "recorded with)")
+    parser.add_argument("--contact-search-mm", type=float, default=0.0, metavar="MM",
+                        help="beyond the paper: wiggle the policy's targets on a circle of MM (e.g. 1.5) while the "
+                             "estimated press is 3 N or more and the tip does not go down (filic.control."
+                             "contact_search); default 0: the policy's targets as they are")
     parser.add_argument("--trace", default="", metavar="TRIALS",
                         help="comma-separated trial numbers (e.g. 0,3) whose per-tick state, command and wrench "
                              "go to OUT/traces/trace_XXX.csv and .png")
@@ -340,7 +355,7 @@ def main(argv: list[str]) -> int:
     metrics = evaluate(args.checkpoint, args.trials, out, args.workers, args.seed, args.profile, args.backend,
                        execution=args.execution, trace_trials=trace_trials,
                        friction_compensation=args.friction_compensation, action_steps=args.action_steps,
-                       estimator=args.estimator)
+                       estimator=args.estimator, contact_search_m=args.contact_search_mm / 1000)
     write_metrics(out, metrics)
     lo, hi = metrics["ci95"]
     ended = ", ".join(f"{n} {o}" for o, n in metrics["failures"]["counts"].items() if n)
