@@ -33,7 +33,17 @@ def test_table2_with_two_seeds_trains_each_variant_twice_and_pools(tmp_path: Pat
     assert "trainings of this invocation 3 side by side" in report
     assert f"| {m['train_threads']} |" in report  # each run's thread count in the training table
     assert any(m[v]["successes"] < 2 for v in ("pos", "pos_jt", "pos_ef")) == ("How the failures ended" in report)
-    assert len(m["invocations"]) == 1
+    assert len(m["invocations"]) == 1 and m["with_contact_search"] is None and "contact search" not in report
+    # again with the contact search: the finished runs and evaluations are reused, each checkpoint evaluated again
+    assert cli_main([*argv, "--contact-search-mm", "1.5"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert set(m["invocations"][1]["stages"]) >= {"eval pos (contact search)", "eval pos_ef_seed1 (contact search)"}
+    assert m["invocations"][1]["stages"]["train"] < 60  # nothing trained again
+    searched = m["with_contact_search"]
+    assert searched["amplitude_mm"] == 1.5 and searched["results"]["pos_jt"]["trials"] == 2
+    assert json.loads((out / "eval_search" / "pos_jt_seed1" / "metrics.json").read_text())["contact_search_mm"] == 1.5
+    report = (out / "report.md").read_text()
+    assert "with the contact search (1.5 mm, beyond the paper)" in report and "comparison, with the search" in report
 
 
 def test_table2_rejects_zero_seeds(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -168,18 +168,21 @@ def _with_ema(run: Path, metrics: dict[str, Any]) -> dict[str, Any]:
 
 
 def ensure_eval(run: Path, out: Path, trials: int, workers: int, execution: str = "chunk",
-                action_steps: int = DEFAULT_ACTION_STEPS) -> dict[str, Any]:
-    """Evaluate one run on the shared seeded trials (or reuse a finished evaluation of the same execution)."""
+                action_steps: int = DEFAULT_ACTION_STEPS, contact_search_m: float = 0.0) -> dict[str, Any]:
+    """Evaluate one run on the shared seeded trials (or reuse a finished evaluation of the same execution and
+    contact search)."""
     from filic.eval.rollout import evaluate
 
     metrics_path = out / "metrics.json"
     if metrics_path.exists():
         done = json.loads(metrics_path.read_text())
         if (done.get("trials") == trials and done.get("execution", "chunk") == execution
-                and done.get("action_steps", 1) == action_steps):
+                and done.get("action_steps", 1) == action_steps
+                and done.get("contact_search_mm", 0.0) == 1000 * contact_search_m):
             return done
     prepare_out(out)
-    metrics = evaluate(run, trials, out, workers=workers, execution=execution, action_steps=action_steps)
+    metrics = evaluate(run, trials, out, workers=workers, execution=execution, action_steps=action_steps,
+                       contact_search_m=contact_search_m)
     write_metrics(out, metrics)
     return metrics
 
@@ -251,7 +254,7 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
                  header: str, runs: dict[str, dict[str, Any]],
                  ensembled: dict[str, dict[str, Any]] | None = None,
                  leakage: dict[str, list[float]] | None = None, dagger: dict[str, Any] | None = None,
-                 action_steps: int = DEFAULT_ACTION_STEPS) -> Path:
+                 action_steps: int = DEFAULT_ACTION_STEPS, searched: dict[str, Any] | None = None) -> Path:
     """``report.md``: our table beside the paper's, intervals, tests, training figures."""
     lines = [f"# Table II in simulation\n\n{header}\n",
              "| proprioceptive input | ours: success (95% Wilson CI) | successes | paper | mean time (s) | "
@@ -274,6 +277,8 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
                   "|---|---|---|---|"]
         for v, r in ensembled.items():
             lines.append(f"| {LABELS[v]} | {_rate_cell(r)} | {r['successes']}/{r['trials']} | {PAPER[v]:.1f}% |")
+    if searched:
+        lines += _search_lines(searched)
     lines += ["", "## Differences between variants", "",
               "| comparison | difference (pp) | 95% CI (Newcombe) | Fisher exact p |", "|---|---|---|---|"]
     lines += _comparison_rows(comparisons)
@@ -319,6 +324,21 @@ def _dagger_lines(results: dict[str, dict[str, Any]], dagger: dict[str, Any]) ->
     lines += ["", "| comparison after DAgger | difference (pp) | 95% CI (Newcombe) | Fisher exact p |",
               "|---|---|---|---|"]
     return lines + _comparison_rows(dagger["comparisons"])
+
+
+def _search_lines(searched: dict[str, Any]) -> list[str]:
+    """The report's section on the same checkpoints evaluated with the contact search (``--contact-search-mm``)."""
+    mm = searched["amplitude_mm"]
+    lines = ["", f"### The same checkpoints with the contact search ({mm:g} mm, beyond the paper)",
+             "", "The executed targets are the policy's, wiggled on a circle of that radius while the estimated press "
+             "is 3 N or more and the tip does not go down (`filic/control/contact_search.py`). Every variant gets the "
+             "same force-triggered search, so this compares policy + search, not the policies alone:", "",
+             "| proprioceptive input | success with the search (95% CI) | successes | paper |", "|---|---|---|---|"]
+    for v, r in searched["results"].items():
+        lines.append(f"| {LABELS[v]} | {_rate_cell(r)} | {r['successes']}/{r['trials']} | {PAPER[v]:.1f}% |")
+    lines += ["", "| comparison, with the search | difference (pp) | 95% CI (Newcombe) | Fisher exact p |",
+              "|---|---|---|---|", *_comparison_rows(searched["comparisons"])]
+    return lines
 
 
 def _comparison_rows(comparisons: dict[str, dict[str, float]]) -> list[str]:
@@ -413,7 +433,8 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                dagger_episodes: int = 0, action_steps: int = DEFAULT_ACTION_STEPS,
                command_noise_mm: float | None = None, friction_compensation: float | None = None,
                estimator: str | None = None, train_jobs: int | None = None,
-               train_threads: int | None = None, block_height_mm: float | None = None) -> dict[str, Any]:
+               train_threads: int | None = None, block_height_mm: float | None = None,
+               contact_search_mm: float = 0.0) -> dict[str, Any]:
     t0 = time.perf_counter()
     previous = _previous_invocations(out / "metrics.json")
     stage_s: dict[str, float] = {}
@@ -444,6 +465,15 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
             evals = [timed(f"eval {n} (ensembling)", ensure_eval, out / "runs" / n, out / "eval_ensemble" / n,
                            trials, workers, "ensemble", 1) for n in names]
             ensembled[v] = pool_evaluations(evals)
+    searched: dict[str, Any] | None = None
+    if contact_search_mm > 0:
+        searched = {"amplitude_mm": contact_search_mm, "results": {}}
+        for v in VARIANTS:
+            names = [v + seed_suffix(k) for k in range(seeds)]
+            evals = [timed(f"eval {n} (contact search)", ensure_eval, out / "runs" / n, out / "eval_search" / n,
+                           trials, workers, "chunk", action_steps, contact_search_mm / 1000) for n in names]
+            searched["results"][v] = pool_evaluations(evals)
+        searched["comparisons"] = _comparisons(searched["results"])
     comparisons = _comparisons(results)
     dagger: dict[str, Any] | None = None
     if dagger_episodes > 0:
@@ -482,12 +512,13 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
               f"finished in OUT are reused).{history}")
     _bar_chart(out / "table2.png", results, f"Table II in simulation ({preset} preset, {trials} trials each)",
                dagger["results"] if dagger else None)
-    write_report(out, results, comparisons, header, runs, ensembled, leak, dagger, action_steps)
+    write_report(out, results, comparisons, header, runs, ensembled, leak, dagger, action_steps, searched)
     metrics: dict[str, Any] = {**results, "demos": collection.get("episodes"), "preset": preset,
                                "comparisons": comparisons, "trials": trials, "seeds": seeds, "seconds": seconds,
                                "invocations": invocations, "cue_leakage_r2": leak,
                                "paper": PAPER, "execution": "chunk", "action_steps": action_steps,
-                               "with_temporal_ensembling": ensembled, "train_jobs": jobs,
+                               "with_temporal_ensembling": ensembled, "with_contact_search": searched,
+                               "train_jobs": jobs,
                                "train_threads": train_threads,
                                "dagger": dagger}
     write_metrics(out, metrics)
@@ -594,6 +625,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--train-threads", type=int, default=None, metavar="T",
                         help="torch threads per training (default: the cores shared out over the side-by-side "
                              "trainings, torch's own for one at a time); the weights depend on it in the last bits")
+    parser.add_argument("--contact-search-mm", type=float, default=0.0, metavar="MM",
+                        help="beyond the paper: also evaluate every checkpoint with the contact search of this "
+                             "amplitude (filic eval --contact-search-mm; e.g. 1.5), reported apart; default 0: not")
     parser.add_argument("--no-ensemble-eval", action="store_true",
                         help="skip the second evaluation with ACT's temporal ensembling")
     args = parser.parse_args(argv)
@@ -607,13 +641,17 @@ def main(argv: list[str]) -> int:
                                                                   and args.train_threads < 1):
         raise FilicError("--train-jobs and --train-threads must be at least 1")
     check_protocol_flags(args.command_noise_mm, args.friction_compensation, args.block_height_mm)
+    if args.contact_search_mm:
+        from filic.control.contact_search import ContactSearchConfig
+
+        ContactSearchConfig(amplitude_m=args.contact_search_mm / 1000).validate()
     image_size = args.image_size or ("240x320" if args.preset == "paper" else "96x128")
     out = prepare_out(args.out)
     m = run_table2(out, args.preset, args.demos, args.trials, args.steps, args.seed, args.workers,
                    Path(args.dataset) if args.dataset else None, image_size, not args.no_ensemble_eval,
                    args.seeds, args.dagger_episodes, args.action_steps, args.command_noise_mm,
                    args.friction_compensation, args.estimator, args.train_jobs, args.train_threads,
-                   args.block_height_mm)
+                   args.block_height_mm, args.contact_search_mm)
     after = ""
     if m["dagger"]:
         after = "; after DAgger " + ", ".join(f"{v} {100 * m['dagger']['results'][v]['success_rate']:.0f}%"
