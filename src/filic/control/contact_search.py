@@ -1,15 +1,16 @@
-"""Contact search: a small circular wiggle of the TCP target while the tool is pressed and stuck (beyond the paper).
+"""Contact search: a spiral of the TCP target while the tool is pressed and stuck (beyond the paper).
 
 A peg that lands a fraction of a millimetre beside a hole rests on its rim; friction holds it there, and a
 policy that cannot tell the miss's direction (at 96x128 pixels a pixel is about a millimetre) commands no lateral
 lead, so it stays until the episode ends (measured: every failure of every Table II variant, ``docs/experiments.md``).
 Industrial assembly breaks such stalls with a search motion under compliance; this is the simplest: while the
 estimated press is at least ``press_n`` and the tip has not gone down by ``descent_m`` over the last
-``window_ticks`` outer ticks, the target is offset by ``amplitude_m`` (m, world x/y) along a circle of
-``period_ticks`` ticks. The compliant inner loop turns the offset into a lateral push that overcomes the friction
-and drags the peg around its resting point, so it drops into a hole within about the amplitude minus the friction
-deadband. It reads only what a sensorless robot has: the estimated wrench (robot on environment, world frame,
-so a press is f_z < 0) and the measured TCP position; no task geometry.
+``window_ticks`` outer ticks, the target is offset (m, world x/y) along an Archimedean spiral around the policy's
+target: one turn every ``period_ticks`` ticks, the radius starting at ``amplitude_m`` and growing by as much a
+turn, up to ``max_factor`` times it. The compliant inner loop turns the offset into a lateral push that overcomes
+the friction and drags the peg around its resting point, so that it drops into a hole within about the radius
+minus the friction deadband. It reads only what a sensorless robot has: the estimated wrench (robot on
+environment, world frame, so a press is f_z < 0) and the measured TCP position; no task geometry.
 
 It is an execution layer around any policy, off unless asked for (``filic eval --contact-search-mm``): with it,
 every variant gets the same force-triggered search, so it is not part of the Table II comparison of policies.
@@ -27,9 +28,11 @@ from filic.errors import FilicError
 
 @dataclass(frozen=True)
 class ContactSearchConfig:
-    """Wiggle amplitude (m), period (outer ticks), trigger press (N) and stall test (ticks, m)."""
+    """Spiral start radius and growth per turn (m), its largest radius (times the start), its period (outer
+    ticks), the trigger press (N) and the stall test (ticks, m)."""
 
     amplitude_m: float = 0.0015
+    max_factor: float = 3.0
     period_ticks: int = 25
     press_n: float = 3.0
     window_ticks: int = 5
@@ -39,13 +42,15 @@ class ContactSearchConfig:
         """Raise FilicError on values that cannot work; return self."""
         if not 0.0 < self.amplitude_m <= 0.01:
             raise FilicError(f"the contact search amplitude must be in (0, 10] mm, got {1000 * self.amplitude_m:g} mm")
-        if self.period_ticks < 4 or self.window_ticks < 1 or self.press_n <= 0.0 or self.descent_m <= 0.0:
-            raise FilicError("contact search: period_ticks >= 4, window_ticks >= 1, press_n > 0 and descent_m > 0")
+        if (self.period_ticks < 4 or self.window_ticks < 1 or self.press_n <= 0.0 or self.descent_m <= 0.0
+                or self.max_factor < 1.0):
+            raise FilicError("contact search: period_ticks >= 4, window_ticks >= 1, press_n > 0, descent_m > 0 and "
+                             "max_factor >= 1")
         return self
 
 
 class ContactSearch:
-    """``apply(target, tip, wrench)`` -> the target (m, world), offset on a circle while pressed and stalled."""
+    """``apply(target, tip, wrench)`` -> the target (m, world), offset along a spiral while pressed and stalled."""
 
     def __init__(self, config: ContactSearchConfig = ContactSearchConfig()) -> None:
         self.cfg = config.validate()
@@ -54,8 +59,7 @@ class ContactSearch:
     def reset(self) -> None:
         """Forget the tip's history and the circle's phase (a new episode)."""
         self._heights: deque[float] = deque(maxlen=self.cfg.window_ticks + 1)
-        self._phase = 0
-        self.active_ticks = 0  # how many ticks the search has offset the target (this episode)
+        self.active_ticks = 0  # how many ticks the search has offset the target (this episode): the spiral's phase
 
     def stalled_under_press(self, tip: np.ndarray, wrench: np.ndarray) -> bool:
         """Whether the estimated press is at least ``press_n`` and the tip has not gone down by ``descent_m`` over
@@ -71,8 +75,8 @@ class ContactSearch:
         target = np.array(target, dtype=float)
         if not self.stalled_under_press(tip, wrench):
             return target
-        angle = 2.0 * np.pi * self._phase / self.cfg.period_ticks
-        self._phase += 1
+        turns = self.active_ticks / self.cfg.period_ticks
+        radius = self.cfg.amplitude_m * min(1.0 + turns, self.cfg.max_factor)
         self.active_ticks += 1
-        target[:2] += self.cfg.amplitude_m * np.array([np.cos(angle), np.sin(angle)])
+        target[:2] += radius * np.array([np.cos(2.0 * np.pi * turns), np.sin(2.0 * np.pi * turns)])
         return target

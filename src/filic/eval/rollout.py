@@ -65,7 +65,7 @@ class TrialJob:
     friction_compensation: float | None = None  # None: as the policy's demonstrations were recorded
     action_steps: int = DEFAULT_ACTION_STEPS  # chunk execution: targets executed open loop per forward pass
     estimator: str | None = None  # None: the wrench estimator the policy's demonstrations were recorded with
-    contact_search_m: float = 0.0  # > 0: the contact search's wiggle amplitude (m; filic.control.contact_search)
+    contact_search_m: float = 0.0  # > 0: the contact search's start radius (m; filic.control.contact_search)
 
 
 _CACHE: dict[str, Any] = {}
@@ -136,7 +136,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     search = ContactSearch(ContactSearchConfig(amplitude_m=job.contact_search_m)) if job.contact_search_m else None
     for steps in range(1, env.cfg.task.max_steps + 1):
         action = policy.act(obs)
-        if search is not None:  # the executed (and traced) target: the policy's, wiggled while stuck under a press
+        if search is not None:  # the executed (and traced) target: the policy's, spiralling while stuck under a press
             action = search.apply(action, obs["observation.state"], obs["observation.wrench"])
         if job.trace:
             trace.append([(steps - 1) / 25.0, *obs["observation.state"][:3], *np.asarray(action)[:3],
@@ -242,8 +242,8 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
              estimator: str | None = None, contact_search_m: float = 0.0) -> dict[str, Any]:
     """Run ``trials`` seeded trials (in ``workers`` processes); writes failures (and ``OUT/traces/`` of the
     trials in ``trace_trials``) and returns the metrics. ``friction_compensation``, ``estimator`` None: as
-    recorded. ``contact_search_m`` > 0: the targets are wiggled by this amplitude (m) while the tool is pressed
-    and stuck (``filic.control.contact_search``; 0: the policy's targets as they are).
+    recorded. ``contact_search_m`` > 0: the targets follow a spiral of this start radius (m) while the tool is
+    pressed and stuck (``filic.control.contact_search``; 0: the policy's targets as they are).
     ``action_steps``: with ``chunk`` execution, the chunk's targets executed open loop per forward pass (None:
     ``DEFAULT_ACTION_STEPS``; temporal ensembling takes only 1)."""
     checkpoint = str(checkpoint)
@@ -336,9 +336,10 @@ def main(argv: list[str]) -> int:
                         help="the wrench estimator of the loop (default: the one the policy's demonstrations were "
                              "recorded with)")
     parser.add_argument("--contact-search-mm", type=float, default=0.0, metavar="MM",
-                        help="beyond the paper: wiggle the policy's targets on a circle of MM (e.g. 1.5) while the "
-                             "estimated press is 3 N or more and the tip does not go down (filic.control."
-                             "contact_search); default 0: the policy's targets as they are")
+                        help="beyond the paper: move the policy's targets along a spiral (radius MM, e.g. 1.5, growing "
+                             "by MM a turn up to 3 MM, one turn a second) while the estimated press is 3 N or more and "
+                             "the tip does not go down (filic.control.contact_search); default 0: the policy's "
+                             "targets as they are")
     parser.add_argument("--trace", default="", metavar="TRIALS",
                         help="comma-separated trial numbers (e.g. 0,3) whose per-tick state, command and wrench "
                              "go to OUT/traces/trace_XXX.csv and .png")

@@ -330,9 +330,10 @@ def _search_lines(searched: dict[str, Any]) -> list[str]:
     """The report's section on the same checkpoints evaluated with the contact search (``--contact-search-mm``)."""
     mm = searched["amplitude_mm"]
     lines = ["", f"### The same checkpoints with the contact search ({mm:g} mm, beyond the paper)",
-             "", "The executed targets are the policy's, wiggled on a circle of that radius while the estimated press "
-             "is 3 N or more and the tip does not go down (`filic/control/contact_search.py`). Every variant gets the "
-             "same force-triggered search, so this compares policy + search, not the policies alone:", "",
+             "", "The executed targets are the policy's, moved along a spiral (that radius, growing by as much a "
+             "turn up to three times it, a turn a second) while the estimated press is 3 N or more and the tip "
+             "does not go down (`filic/control/contact_search.py`). Every variant gets the same force-triggered "
+             "search, so this compares policy + search, not the policies alone:", "",
              "| proprioceptive input | success with the search (95% CI) | successes | paper |", "|---|---|---|---|"]
     for v, r in searched["results"].items():
         lines.append(f"| {LABELS[v]} | {_rate_cell(r)} | {r['successes']}/{r['trials']} | {PAPER[v]:.1f}% |")
