@@ -57,7 +57,7 @@ class ContactSearch:
         self.reset()
 
     def reset(self) -> None:
-        """Forget the tip's history and the circle's phase (a new episode)."""
+        """Forget the tip's history and the spiral's phase (a new episode)."""
         self._heights: deque[float] = deque(maxlen=self.cfg.window_ticks + 1)
         self.active_ticks = 0  # how many ticks the search has offset the target (this episode): the spiral's phase
 
