@@ -35,7 +35,8 @@ def load_collection(root: Path) -> dict[str, Any]:
 
 
 def camera_supersample_of(record: dict[str, Any]) -> int:
-    """Camera samples per pixel of a record (one from before the setting was point-sampled: 1)."""
+    """Camera samples per pixel of a record, or of a policy config's ``extra`` copied from one (one from before
+    the setting was point-sampled: 1)."""
     return int(record.get("camera_supersample", 1))
 
 

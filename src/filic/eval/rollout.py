@@ -32,6 +32,7 @@ import numpy as np
 
 from filic.control.contact_search import ContactSearch, ContactSearchConfig
 from filic.data.collection import (
+    camera_supersample_of,
     recorded_block_height,
     recorded_estimator,
     recorded_friction_compensation,
@@ -106,7 +107,7 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
         height, width = image_hw or policy.config.image_size
         # render as the training data was rendered (checkpoints from before the settings saw point sampling and a
         # 75 deg wrist camera)
-        supersample = int(policy.config.extra.get("camera_supersample", 1))
+        supersample = camera_supersample_of(policy.config.extra)
         compensation = (recorded_friction_compensation(policy.config.extra) if friction_compensation is None
                         else friction_compensation)
         method = recorded_estimator(policy.config.extra) if estimator is None else estimator

@@ -250,6 +250,11 @@ def _rate_cell(r: dict[str, Any]) -> str:
     return f"{100 * r['success_rate']:.1f}% ({100 * lo:.1f}-{100 * hi:.1f})"
 
 
+def _paper_row(v: str, r: dict[str, Any]) -> str:
+    """A table row: variant, success (95% CI), successes, the paper's figure."""
+    return f"| {LABELS[v]} | {_rate_cell(r)} | {r['successes']}/{r['trials']} | {PAPER[v]:.1f}% |"
+
+
 def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dict[str, dict[str, float]],
                  header: str, runs: dict[str, dict[str, Any]],
                  ensembled: dict[str, dict[str, Any]] | None = None,
@@ -276,7 +281,7 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
                   "| proprioceptive input | success with ensembling (95% CI) | successes | paper |",
                   "|---|---|---|---|"]
         for v, r in ensembled.items():
-            lines.append(f"| {LABELS[v]} | {_rate_cell(r)} | {r['successes']}/{r['trials']} | {PAPER[v]:.1f}% |")
+            lines.append(_paper_row(v, r))
     if searched:
         lines += _search_lines(searched)
     lines += ["", "## Differences between variants", "",
@@ -336,7 +341,7 @@ def _search_lines(searched: dict[str, Any]) -> list[str]:
              "search, so this compares policy + search, not the policies alone:", "",
              "| proprioceptive input | success with the search (95% CI) | successes | paper |", "|---|---|---|---|"]
     for v, r in searched["results"].items():
-        lines.append(f"| {LABELS[v]} | {_rate_cell(r)} | {r['successes']}/{r['trials']} | {PAPER[v]:.1f}% |")
+        lines.append(_paper_row(v, r))
     lines += ["", "| comparison, with the search | difference (pp) | 95% CI (Newcombe) | Fisher exact p |",
               "|---|---|---|---|", *_comparison_rows(searched["comparisons"])]
     return lines

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from filic.data.collection import (
+    camera_supersample_of,
     collection_path,
     load_collection,
     recorded_block_height,
@@ -159,10 +160,10 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     profile, estimator = str(record.get("profile", "default")), recorded_estimator(record)
     height, width = (int(x) for x in record["image_hw"])
     image_hw = (height, width)
-    supersample = int(policy.config.extra.get("camera_supersample", 1))
-    if supersample != int(record.get("camera_supersample", 1)):
+    supersample = camera_supersample_of(policy.config.extra)
+    if supersample != camera_supersample_of(record):
         raise FilicError(f"the checkpoint was trained on frames rendered with camera supersample {supersample}, "
-                         f"{demos} with {record.get('camera_supersample', 1)}")
+                         f"{demos} with {camera_supersample_of(record)}")
     trained_fovy, fovy = wrist_fovy_of(policy.config.extra), wrist_fovy_of(record)
     if trained_fovy != fovy:
         raise FilicError(f"the checkpoint was trained on frames of a {trained_fovy:g} deg wrist camera, {demos} was "
