@@ -59,13 +59,15 @@ def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
     out = tmp_path / "t2"
     argv = ["experiment", "table2", "--out", str(out), "--demos", "3", "--trials", "1", "--steps", "2",
             "--workers", "1", "--no-ensemble-eval", "--dagger-episodes", "1", "--image-size", "32x48",
-            "--action-steps", "3", "--train-jobs", "1", "--train-threads", "1", "--block-height-mm", "2"]
+            "--action-steps", "3", "--train-jobs", "1", "--train-threads", "1", "--block-height-mm", "2",
+            "--expert-search", "spiral"]
     assert cli_main(argv) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["action_steps"] == 3
     assert (m["train_jobs"], m["train_threads"]) == (1, 1)
     assert "trainings of this invocation one after another, with 1 torch thread" in (out / "report.md").read_text()
     assert "the block raised or lowered within +-2 mm per episode" in (out / "report.md").read_text()
+    assert "the expert's correction a blind spiral around where it touched" in (out / "report.md").read_text()
     # the perturbed block goes from the recording into every checkpoint, and the trials draw it the same way
     for name in ("pos", "pos_ef_dagger"):
         assert ckpt.load_config(ckpt.resolve(out / "runs" / name)).extra["block_height_m"] == 0.002
@@ -113,6 +115,7 @@ def test_report_header_says_when_the_demonstrations_were_recorded_with_dart():
         "; inner loop with 0.8 x the identified Coulomb friction fed forward")
     assert recording_note({"estimator": "inverse_dynamics"}) == ""
     assert recording_note({"estimator": "momentum_observer"}) == "; wrench estimator momentum_observer"
+    assert recording_note({"expert_search": "direct"}) == ""
 
 
 def test_table2_refuses_a_recording_made_with_another_protocol(tmp_path: Path,

@@ -20,9 +20,10 @@ def test_heldout_r2_is_one_for_a_linear_map_and_near_zero_for_noise() -> None:
 
 
 def test_leakage_section_lists_every_variant() -> None:
-    lines = _leakage_lines({"pos": [0.6, 0.0, 0.2], "pos_jt": [0.9, 0.9, 0.7], "pos_ef": [0.7, 0.8, 0.4]})
+    lines = _leakage_lines({"pos": [0.6, 0.0, 0.2], "pos_jt": [0.9, 0.9, 0.7], "pos_ef": [0.7, 0.8, 0.4],
+                            "pos_ef_force": [0.5, 0.5, 0.3]})
     table = [line for line in lines if line.startswith("| EE position")]
-    assert len(table) == 3 and "0.90" in table[1]
+    assert len(table) == 4 and "0.90" in table[1] and table[3].startswith("| EE position + EE force alone")
 
 
 def _eval(outcomes: list[bool]) -> dict:

@@ -116,3 +116,19 @@ def test_block_height_perturbation_is_recorded_per_episode_and_kept_on_resume(tm
     assert "--block-height-mm must be between 0 and 10 mm" in capsys.readouterr().err
     assert main(["collect", "--out", str(tmp_path / "y"), "--teleop", "keyboard", "--block-height-mm", "1"]) == 2
     assert "for the scripted expert only" in capsys.readouterr().err
+
+
+def test_the_expert_search_is_recorded_and_kept_on_resume(tmp_path, capsys):
+    """--expert-search spiral: kept in the record; a resume with another search is refused, as teleop with it."""
+    from filic.data.collection import load_collection, recorded_expert_search
+
+    root = tmp_path / "sp"
+    args = ["collect", "--episodes", "2", "--workers", "1", "--image-size", "32x48", "--out", str(root)]
+    assert main([*args, "--expert-search", "spiral"]) == 0
+    assert recorded_expert_search(load_collection(root)) == "spiral"
+    capsys.readouterr()
+    assert main([*args[:2], "3", *args[3:]]) == 2
+    assert "recorded with --expert-search spiral, not direct" in capsys.readouterr().err
+    assert LeRobotDataset.open(root).num_episodes == 2
+    assert main(["collect", "--out", str(tmp_path / "y"), "--teleop", "keyboard", "--expert-search", "spiral"]) == 2
+    assert "for the scripted expert only" in capsys.readouterr().err

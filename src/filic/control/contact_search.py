@@ -49,6 +49,15 @@ class ContactSearchConfig:
         return self
 
 
+def spiral_offset(ticks: int, config: ContactSearchConfig = ContactSearchConfig()) -> np.ndarray:
+    """The search's x/y offset (m, world) ``ticks`` outer ticks into it: an Archimedean spiral, one turn every
+    ``period_ticks``, the radius ``amplitude_m`` at the start, growing by as much a turn, up to ``max_factor``
+    times it. Shared by ``ContactSearch`` and the scripted expert's blind search (``ExpertConfig.search``)."""
+    turns = ticks / config.period_ticks
+    radius = config.amplitude_m * min(1.0 + turns, config.max_factor)
+    return radius * np.array([np.cos(2.0 * np.pi * turns), np.sin(2.0 * np.pi * turns)])
+
+
 class ContactSearch:
     """``apply(target, tip, wrench)`` -> the target (m, world), offset along a spiral while pressed and stalled."""
 
@@ -75,8 +84,6 @@ class ContactSearch:
         target = np.array(target, dtype=float)
         if not self.stalled_under_press(tip, wrench):
             return target
-        turns = self.active_ticks / self.cfg.period_ticks
-        radius = self.cfg.amplitude_m * min(1.0 + turns, self.cfg.max_factor)
+        target[:2] += spiral_offset(self.active_ticks, self.cfg)
         self.active_ticks += 1
-        target[:2] += radius * np.array([np.cos(2.0 * np.pi * turns), np.sin(2.0 * np.pi * turns)])
         return target

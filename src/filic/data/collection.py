@@ -69,6 +69,12 @@ def recorded_block_height(record: dict[str, Any]) -> float:
     return float(record.get("block_height_m", 0.0))
 
 
+def recorded_expert_search(record: dict[str, Any]) -> str:
+    """How a recording's scripted expert searched on the face (``filic.teleop.expert.EXPERT_SEARCHES``); records
+    from before the setting searched "direct"."""
+    return str(record.get("expert_search", "direct"))
+
+
 def recorded_expert_version(record: dict[str, Any]) -> int:
     """The scripted expert's version (``filic.teleop.expert.EXPERT_VERSION``) a recording's demonstrations
     were made with; 1 for those from before the setting."""
@@ -96,10 +102,11 @@ def check_protocol_flags(command_noise_mm: float | None, friction_compensation: 
 
 def check_protocol(root: Path, record: dict[str, Any], command_noise_m: float | None,
                    friction_compensation: float | None, estimator: str | None = None,
-                   expert_version: int | None = None, block_height_m: float | None = None) -> None:
+                   expert_version: int | None = None, block_height_m: float | None = None,
+                   expert_search: str | None = None) -> None:
     """FilicError when the recording ``record`` describes (one with attempts) was made with another DART command
-    noise (m), inner-loop friction feed-forward, wrench estimator, scripted-expert version or block height
-    perturbation (m) than given; None does not check that setting."""
+    noise (m), inner-loop friction feed-forward, wrench estimator, scripted-expert version, block height
+    perturbation (m) or expert search than given; None does not check that setting."""
     if not record.get("attempts"):
         return
     had_noise = float(record.get("command_noise_m") or 0.0)
@@ -122,6 +129,10 @@ def check_protocol(root: Path, record: dict[str, Any], command_noise_m: float | 
     if block_height_m is not None and had_height != block_height_m:
         raise FilicError(f"{root} was recorded with --block-height-mm {1000 * had_height:g}, not "
                          f"{1000 * block_height_m:g}: pass the same to resume or reuse it, or use another folder")
+    had_search = recorded_expert_search(record)
+    if expert_search is not None and had_search != expert_search:
+        raise FilicError(f"{root} was recorded with --expert-search {had_search}, not {expert_search}: "
+                         "pass the same to resume or reuse it, or use another folder")
 
 
 def recorded_loop_friction_compensation(root: Path) -> float:

@@ -32,9 +32,16 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--trials", type=int, default=6)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--contact-search-mm", type=float, default=0.0, metavar="MM",
+                        help="beyond the paper: run the trials with the contact search of this amplitude (filic "
+                             "eval --contact-search-mm; e.g. 1.5); default 0: the policy's targets as they are")
     args = parser.parse_args(argv)
     if args.demos < 3 or args.steps < 1 or args.trials < 1:
         raise FilicError("--demos must be at least 3, --steps and --trials at least 1")
+    if args.contact_search_mm:
+        from filic.control.contact_search import ContactSearchConfig
+
+        ContactSearchConfig(amplitude_m=args.contact_search_mm / 1000).validate()
     out = prepare_out(args.out)
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
@@ -66,7 +73,8 @@ def main(argv: list[str]) -> int:
 
     _stage(f"4/4 {args.trials} evaluation trials through the dual loop")
     t = time.perf_counter()
-    ev = ensure_eval(out / "run_pos_ef", out / "eval", args.trials, args.workers)
+    ev = ensure_eval(out / "run_pos_ef", out / "eval", args.trials, args.workers,
+                     contact_search_m=args.contact_search_mm / 1000)
     timings["eval_s"] = time.perf_counter() - t
     seconds = time.perf_counter() - t0
     metrics: dict[str, Any] = {
@@ -77,7 +85,7 @@ def main(argv: list[str]) -> int:
         "train": {k: run.get(k) for k in ("variant", "preset", "steps", "final_train_loss", "final_val_loss",
                                           "seconds")},
         "eval": {k: ev.get(k) for k in ("success_rate", "ci95", "trials", "successes", "mean_time_s",
-                                        "peak_force_n_median")},
+                                        "peak_force_n_median", "contact_search_mm")},
         "timings_s": timings,
         "seconds": seconds,
     }
@@ -88,6 +96,12 @@ def main(argv: list[str]) -> int:
             f"(95% CI {100 * lo:.0f}-{100 * hi:.0f}%) after {args.steps} training steps -> {out}/report.md\n"
             f"next: filic experiment table2 --out out/table2   (the paper's ablation, 1-2 h on a 2-core CPU)")
     return 0
+
+
+def _search_words(ev: dict[str, Any]) -> str:
+    """The evaluation's contact search (``--contact-search-mm``), where there was one."""
+    mm = float(ev.get("contact_search_mm") or 0.0)
+    return f", with the contact search ({mm:g} mm spiral while pressed and stuck, beyond the paper)" if mm else ""
 
 
 def _report(out: Path, m: dict[str, Any]) -> None:
@@ -111,8 +125,8 @@ def _report(out: Path, m: dict[str, Any]) -> None:
         f"{tr['final_val_loss']:.4f}, {tr['seconds'] / 60:.1f} min.", "", "![loss](run_pos_ef/loss.png)", "",
         "## 4. Evaluation through the dual loop", "",
         f"{ev['successes']}/{ev['trials']} successful insertions ({100 * ev['success_rate']:.0f}%, 95% Wilson CI "
-        f"{100 * ev['ci95'][0]:.0f}-{100 * ev['ci95'][1]:.0f}%). A short training on few demonstrations: the number"
-        " says the pipeline works end to end, not how good the method is.", "",
+        f"{100 * ev['ci95'][0]:.0f}-{100 * ev['ci95'][1]:.0f}%){_search_words(ev)}. A short training on few "
+        "demonstrations: the number says the pipeline works end to end, not how good the method is.", "",
         "## What to run next", "",
         "- `filic experiment table2 --out out/table2`: the paper's Table II ablation (150 demos, 3 variants, "
         "50 trials each).",

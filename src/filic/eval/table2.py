@@ -37,6 +37,7 @@ from filic.data.collection import (
     load_collection,
     recorded_block_height,
     recorded_estimator,
+    recorded_expert_search,
     recorded_friction_compensation,
 )
 from filic.errors import FilicError
@@ -45,6 +46,7 @@ from filic.eval.rollout import DEFAULT_ACTION_STEPS
 from filic.eval.stats import compare_rates
 from filic.outputs import prepare_out, summary, write_json, write_metrics
 from filic.policy.configuration_filic import make_config
+from filic.teleop.expert import EXPERT_SEARCHES
 
 VARIANTS = ("pos", "pos_jt", "pos_ef")
 PAPER = {"pos": 68.0, "pos_jt": 80.0, "pos_ef": 90.0}
@@ -75,15 +77,16 @@ def default_train_jobs(trainings: int) -> int:
 
 def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_size: str,
                    command_noise_mm: float | None = None, friction_compensation: float | None = None,
-                   estimator: str | None = None, block_height_mm: float | None = None) -> dict[str, Any]:
+                   estimator: str | None = None, block_height_mm: float | None = None,
+                   expert_search: str | None = None) -> dict[str, Any]:
     """Collect (or resume collecting) ``episodes`` expert demonstrations into ``root``.
 
-    ``command_noise_mm`` (DART), ``friction_compensation`` and ``estimator`` are ``filic collect``'s recording
-    protocol, and ``block_height_mm`` its task (``filic collect --block-height-mm``); None takes a recording as it
-    was made and records a new one with ``DEFAULT_COMMAND_NOISE_MM``, ``DEFAULT_FRICTION_COMPENSATION``,
-    ``DEFAULT_ESTIMATOR`` and the fixed block. A recording made with other settings than those
-    given is a FilicError, never silently reused or extended. A dataset FILIC did not record (episodes, no FILIC
-    record) is used as it is: never appended to."""
+    ``command_noise_mm`` (DART), ``friction_compensation``, ``estimator`` and ``expert_search`` are ``filic
+    collect``'s recording protocol, and ``block_height_mm`` its task (``filic collect --block-height-mm``); None
+    takes a recording as it was made and records a new one with ``DEFAULT_COMMAND_NOISE_MM``,
+    ``DEFAULT_FRICTION_COMPENSATION``, ``DEFAULT_ESTIMATOR``, the fixed block and the direct search. A recording
+    made with other settings than those given is a FilicError, never silently reused or extended. A dataset FILIC
+    did not record (episodes, no FILIC record) is used as it is: never appended to."""
     from filic.teleop.collect import main as collect_main
 
     if not collection_path(root).exists() and (root / "meta" / "info.json").exists():
@@ -94,12 +97,14 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
             return {"episodes": found, "recorded_elsewhere": True}
     record = load_collection(root)
     check_protocol(root, record, None if command_noise_mm is None else command_noise_mm / 1000, friction_compensation,
-                   estimator, block_height_m=None if block_height_mm is None else block_height_mm / 1000)
+                   estimator, block_height_m=None if block_height_mm is None else block_height_mm / 1000,
+                   expert_search=expert_search)
     if record.get("attempts"):  # a resumed recording goes on as it was made
         command_noise_mm = 1000 * float(record.get("command_noise_m") or 0.0)
         friction_compensation = recorded_friction_compensation(record)
         estimator = recorded_estimator(record)
         block_height_mm = 1000 * recorded_block_height(record)
+        expert_search = recorded_expert_search(record)
     noise = DEFAULT_COMMAND_NOISE_MM if command_noise_mm is None else command_noise_mm
     compensation = DEFAULT_FRICTION_COMPENSATION if friction_compensation is None else friction_compensation
     if record.get("episodes", 0) >= episodes:
@@ -107,7 +112,7 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
     collect_main(["--episodes", str(episodes), "--out", str(root), "--seed", str(seed), "--workers", str(workers),
                   "--image-size", image_size, "--command-noise-mm", f"{noise:g}",
                   "--friction-compensation", f"{compensation:g}", "--estimator", estimator or DEFAULT_ESTIMATOR,
-                  "--block-height-mm", f"{block_height_mm or 0.0:g}"])
+                  "--block-height-mm", f"{block_height_mm or 0.0:g}", "--expert-search", expert_search or "direct"])
     return load_collection(root)
 
 
@@ -384,7 +389,9 @@ def _failure_lines(results: dict[str, dict[str, Any]]) -> list[str]:
 
 def cue_leakage(dataset: Path, seed: int = 0) -> dict[str, list[float]]:
     """How much of the commanded lead (action - state, m, world) each cue reveals: held-out R^2 (per axis x, y, z)
-    of a linear least-squares fit from the state alone, state + joint torque, state + estimated force.
+    of a linear least-squares fit from each variant's low-dimensional inputs: the state alone, state + joint torque,
+    state + estimated wrench (force and moment, the six channels ``pos_ef`` reads), and state + force alone
+    (``pos_ef_force``, the policy's ``cue_indices=[0,1,2]``), which shows the moments' share.
 
     Under impedance control the measured joint torque holds K (q_hat - q), i.e. the previous command's lead over
     the arm: a policy given it can copy its own last action (the "copycat" shortcut of behaviour cloning with
@@ -405,7 +412,8 @@ def cue_leakage(dataset: Path, seed: int = 0) -> dict[str, list[float]]:
     return {
         "pos": heldout_r2(state, lead, seed),
         "pos_jt": heldout_r2(np.c_[state, effort], lead, seed),
-        "pos_ef": heldout_r2(np.c_[state, wrench[:, :3]], lead, seed),
+        "pos_ef": heldout_r2(np.c_[state, wrench], lead, seed),
+        "pos_ef_force": heldout_r2(np.c_[state, wrench[:, :3]], lead, seed),
     }
 
 
@@ -430,7 +438,8 @@ def _leakage_lines(leak: dict[str, list[float]]) -> list[str]:
              "the arm, so a policy can learn to repeat its own last motion (and to stay still when still) instead "
              "of reading the scene:", "", "| inputs | R^2 x | R^2 y | R^2 z |", "|---|---|---|---|"]
     for v, vals in leak.items():
-        lines.append(f"| {LABELS[v]} | " + " | ".join(f"{x:.2f}" for x in vals) + " |")
+        label = LABELS.get(v, "EE position + EE force alone (no moments)" if v == "pos_ef_force" else v)
+        lines.append(f"| {label} | " + " | ".join(f"{x:.2f}" for x in vals) + " |")
     return lines
 
 
@@ -440,7 +449,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                command_noise_mm: float | None = None, friction_compensation: float | None = None,
                estimator: str | None = None, train_jobs: int | None = None,
                train_threads: int | None = None, block_height_mm: float | None = None,
-               contact_search_mm: float = 0.0) -> dict[str, Any]:
+               contact_search_mm: float = 0.0, expert_search: str | None = None) -> dict[str, Any]:
     t0 = time.perf_counter()
     previous = _previous_invocations(out / "metrics.json")
     stage_s: dict[str, float] = {}
@@ -453,7 +462,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
 
     data_root = dataset if dataset is not None else out / "dataset"
     collection = timed("collect", ensure_dataset, data_root, demos, seed, workers, image_size,
-                       command_noise_mm, friction_compensation, estimator, block_height_mm)
+                       command_noise_mm, friction_compensation, estimator, block_height_mm, expert_search)
     specs = [(v + seed_suffix(k), v, seed + k) for k in range(seeds) for v in VARIANTS]
     jobs = default_train_jobs(len(specs)) if train_jobs is None else min(train_jobs, len(specs))
     if jobs > 1 and train_threads is None:
@@ -572,6 +581,8 @@ def recording_note(collection: dict[str, Any]) -> str:
     height = recorded_block_height(collection)
     if height:
         note += f"; the block raised or lowered within +-{1000 * height:g} mm per episode (beyond the paper)"
+    if recorded_expert_search(collection) == "spiral":
+        note += "; the expert's correction a blind spiral around where it touched (beyond the paper)"
     if early_touch_cue(collection):
         note += "; scripted expert version 1 (its force-only touch cue fired in the air under DART)"
     return note
@@ -625,6 +636,9 @@ def main(argv: list[str]) -> int:
                         help="the task's block raised or lowered within +-MM per episode, in the demonstrations and "
                              "the trials (filic collect --block-height-mm; default: a given or finished "
                              "recording's own, 0 for a new one: the paper's fixed block)")
+    parser.add_argument("--expert-search", default=None, choices=list(EXPERT_SEARCHES),
+                        help="how the demonstrations' expert searches on the face (filic collect --expert-search; "
+                             "default: a given or finished recording's own, 'direct' for a new one)")
     parser.add_argument("--train-jobs", type=int, default=None, metavar="J",
                         help="trainings run side by side, one process each (default: "
                              f"{DEFAULT_CPU_TRAIN_JOBS} without CUDA, 1 with it)")
@@ -657,7 +671,7 @@ def main(argv: list[str]) -> int:
                    Path(args.dataset) if args.dataset else None, image_size, not args.no_ensemble_eval,
                    args.seeds, args.dagger_episodes, args.action_steps, args.command_noise_mm,
                    args.friction_compensation, args.estimator, args.train_jobs, args.train_threads,
-                   args.block_height_mm, args.contact_search_mm)
+                   args.block_height_mm, args.contact_search_mm, args.expert_search)
     after = ""
     if m["dagger"]:
         after = "; after DAgger " + ", ".join(f"{v} {100 * m['dagger']['results'][v]['success_rate']:.0f}%"

@@ -82,6 +82,7 @@ class CollectJob:
     command_noise_m: float = 0.0
     friction_compensation: float = 0.0
     block_height_m: float = 0.0
+    expert_search: str = "direct"
 
 
 _ENV: Any = None
@@ -107,14 +108,15 @@ def corrective_attempt(attempt: int) -> bool:
 
 def play_expert_episode(env: Any, obs: dict[str, Any], seed: int, corrective: bool, command_noise_m: float,
                         on_action: Callable[[dict[str, Any], np.ndarray], None] | None = None,
-                        ) -> tuple[bool, dict[str, Any], Any]:
+                        expert_search: str = "direct") -> tuple[bool, dict[str, Any], Any]:
     """The scripted expert's episode as ``filic collect`` records it, from ``env`` just reset to ``seed`` (first
     observation ``obs``): DART noise of std ``command_noise_m`` (m, per axis) on the executed command;
-    ``on_action(obs, action)`` sees each observation with the expert's command before it is executed.
-    Returns (success, the last step's info, the expert)."""
-    from filic.teleop.expert import ScriptedExpert
+    ``on_action(obs, action)`` sees each observation with the expert's command before it is executed;
+    ``expert_search`` is ``ExpertConfig.search``. Returns (success, the last step's info, the expert)."""
+    from filic.teleop.expert import ExpertConfig, ScriptedExpert
 
-    expert = ScriptedExpert(env.task, corrective, np.random.default_rng(seed + 7_919))
+    expert = ScriptedExpert(env.task, corrective, np.random.default_rng(seed + 7_919),
+                            ExpertConfig(search=expert_search))
     noise = np.random.default_rng(seed + 104_729)
     info: dict[str, Any] = {"hole_xy": env.task.hole_xy.copy()}
     for _ in range(env.cfg.task.max_steps):
@@ -134,7 +136,7 @@ def run_expert_attempt(job: CollectJob) -> dict[str, Any]:
     obs, info = env.reset(seed=job.seed)
     frames: list[dict[str, Any]] = []
     success, info, expert = play_expert_episode(env, obs, job.seed, job.corrective, job.command_noise_m,
-                                                lambda o, a: frames.append(recorded_frame(o, a)))
+                                                lambda o, a: frames.append(recorded_frame(o, a)), job.expert_search)
     return {
         "attempt": job.attempt,
         "success": success,
@@ -212,7 +214,8 @@ def open_writer(root: Path, image_hw: tuple[int, int], video: str | None) -> LeR
 def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_hw: tuple[int, int],
                      profile: str, estimator: str, max_attempt_factor: float = 1.5,
                      video: str | None = None, command_noise_m: float = 0.0,
-                     friction_compensation: float = 0.0, block_height_m: float = 0.0) -> dict[str, Any]:
+                     friction_compensation: float = 0.0, block_height_m: float = 0.0,
+                     expert_search: str = "direct") -> dict[str, Any]:
     """Record ``episodes`` successful expert demonstrations into ``root`` (resuming if it exists).
 
     ``command_noise_m`` > 0: DART (Laskey et al. 2017). The robot executes the expert's command plus Gaussian
@@ -221,7 +224,8 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     ``friction_compensation``: the inner loop's Coulomb feed-forward (``filic.control.friction_compensation``),
     kept in the record so that training and evaluation run the loop the same way. ``block_height_m`` > 0: the
     block is raised or lowered uniformly within +- this (m) each episode (``PegInHoleConfig.perturb_height_m``),
-    kept in the record so that evaluation draws its trials the same way."""
+    kept in the record so that evaluation draws its trials the same way. ``expert_search``: how the expert searches
+    on the face (``filic.teleop.expert.EXPERT_SEARCHES``), kept in the record."""
     from filic.sim.env import EnvConfig, wrist_fovy_of_robot
     from filic.teleop.expert import EXPERT_VERSION
 
@@ -232,13 +236,16 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     _check_camera_model(root, record, supersample, fovy)
     record["attempts"] = [a for a in record["attempts"] if a["saved"] is False or a["episode"] < writer.num_episodes]
     previous_seconds = float(record.get("seconds") or 0.0)
-    check_protocol(root, record, command_noise_m, friction_compensation, estimator, EXPERT_VERSION, block_height_m)
+    check_protocol(root, record, command_noise_m, friction_compensation, estimator, EXPERT_VERSION, block_height_m,
+                   expert_search)
     record.update(task="peg_in_hole", seed=seed, profile=profile, estimator=estimator, image_hw=list(image_hw),
                   camera_supersample=supersample, wrist_fovy_deg=fovy, video=writer.video_quality,
                   command_noise_m=command_noise_m, friction_compensation=friction_compensation,
                   expert_version=EXPERT_VERSION)
     if block_height_m:  # absent: the fixed block (records from before the setting read the same)
         record["block_height_m"] = block_height_m
+    if expert_search != "direct":  # absent: the direct search (records from before the setting read the same)
+        record["expert_search"] = expert_search
     next_attempt = 1 + max((a["attempt"] for a in record["attempts"]), default=-1)
     max_attempts = int(np.ceil(episodes * max_attempt_factor)) + 3
     remaining = episodes - writer.num_episodes
@@ -246,7 +253,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
         writer.finalize()
         return record
     jobs = [CollectJob(a, seed + a, corrective_attempt(a), image_hw, profile, estimator, command_noise_m,
-                       friction_compensation, block_height_m) for a in range(next_attempt, max_attempts)]
+                       friction_compensation, block_height_m, expert_search) for a in range(next_attempt, max_attempts)]
     bar = progress(range(remaining), desc="collect", total=remaining)
     bar_iter = iter(bar)
     try:
@@ -299,7 +306,7 @@ def collect_teleop(root: Path, episodes: int, device_name: str, image_hw: tuple[
     writer = open_writer(root, image_hw, video)
     record = load_collection(root)
     _check_camera_model(root, record, env.cfg.camera_supersample, env.wrist_fovy_deg)
-    check_protocol(root, record, None, friction_compensation, estimator, block_height_m=0.0)
+    check_protocol(root, record, None, friction_compensation, estimator, block_height_m=0.0, expert_search="direct")
     record["camera_supersample"] = env.cfg.camera_supersample
     record["wrist_fovy_deg"] = env.wrist_fovy_deg
     record["estimator"] = estimator
@@ -372,6 +379,7 @@ def _image_size(text: str) -> tuple[int, int]:
 
 def main(argv: list[str]) -> int:
     from filic.data.video import VIDEO_QUALITIES
+    from filic.teleop.expert import EXPERT_SEARCHES
 
     parser = argparse.ArgumentParser(prog="filic collect", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -397,12 +405,16 @@ def main(argv: list[str]) -> int:
                         help="raise or lower the block uniformly within +-MM each episode, beyond the paper "
                         "(default 0: its fixed block); evaluation then draws its trials the same way "
                         "(scripted expert only)")
+    parser.add_argument("--expert-search", choices=list(EXPERT_SEARCHES), default="direct",
+                        help="how the scripted expert searches once the peg lands on the face: 'direct' slides "
+                        "towards the hole it sees (the paper's correction), 'spiral' searches blind around where it "
+                        "touched, beyond the paper (scripted expert only)")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         raise FilicError("--episodes must be at least 1")
     check_protocol_flags(args.command_noise_mm, args.friction_compensation, args.block_height_mm)
-    if (args.command_noise_mm or args.block_height_mm) and args.teleop:
-        raise FilicError("--command-noise-mm and --block-height-mm are for the scripted expert only")
+    if (args.command_noise_mm or args.block_height_mm or args.expert_search != "direct") and args.teleop:
+        raise FilicError("--command-noise-mm, --block-height-mm and --expert-search are for the scripted expert only")
     if args.workers < 1:
         raise FilicError("--workers must be at least 1")
     from filic.estimation.estimators import METHODS
@@ -421,7 +433,7 @@ def main(argv: list[str]) -> int:
         record = collect_scripted(root, args.episodes, args.seed, args.workers, image_hw, args.profile,
                                   args.estimator, video=args.video, command_noise_m=args.command_noise_mm / 1000,
                                   friction_compensation=args.friction_compensation,
-                                  block_height_m=args.block_height_mm / 1000)
+                                  block_height_m=args.block_height_mm / 1000, expert_search=args.expert_search)
     size_mb = sum(p.stat().st_size for p in root.rglob("*") if p.is_file() and ".cache" not in p.parts) / 1e6
     record["dataset_size_mb"] = size_mb
     write_json(collection_path(root), record)

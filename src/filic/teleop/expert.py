@@ -17,7 +17,10 @@ Strategy (the expert knows the true hole position, the way a person sees it, but
 4. search and correct: keeps a light press (target 2 mm below the contact height, adjusted to keep the press
    between 1.5 and 8 N) and slides towards the hole at 8 mm/s with a slight human wobble; the sliding shows in
    f_x/f_y (friction) and the press in f_z. When the peg drops into the mouth (tip 2 mm below the top face or
-   the press force vanishes) it
+   the press force vanishes) it. Or, with ``ExpertConfig(search="spiral")`` (``filic collect --expert-search
+   spiral``, beyond the paper), it searches blind, as a person who cannot see which side of the hole the peg
+   landed on: the same light press, and the target runs along the contact search's spiral
+   (``filic.control.contact_search.spiral_offset``) around where it touched, until the peg drops into the mouth;
 5. inserts: re-centres on the hole axis and pushes down at 1.5 cm/s to 2 mm below the bottom (the bottom
    contact stops it); done when the success test holds.
 
@@ -37,12 +40,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from filic.control.contact_search import spiral_offset
+from filic.errors import FilicError
 from filic.sim.tasks.peg_in_hole import PegInHoleTask
 
 OUTER_DT = 1.0 / 25.0
 # Kept in a recording's record (``expert_version``), so that a resumed recording is one expert's. 1 (records
 # without the key): the touch cue trusted the force estimate alone; 2: only with the peg at the face.
 EXPERT_VERSION = 2
+# How the expert searches once the peg lands on the face: "direct" slides towards the hole it sees (the paper's
+# force-guided correction), "spiral" searches blind around its contact point. Kept in the record (``expert_search``).
+EXPERT_SEARCHES = ("direct", "spiral")
 
 
 @dataclass(frozen=True)
@@ -62,6 +70,7 @@ class ExpertConfig:
     single_shot_aim_error_m: float = 0.0003
     corrective_aim_error_m: tuple[float, float] = (0.0006, 0.004)
     wobble_m_s: float = 0.002
+    search: str = "direct"  # one of EXPERT_SEARCHES
 
 
 class ScriptedExpert:
@@ -69,6 +78,8 @@ class ScriptedExpert:
 
     def __init__(self, task: PegInHoleTask, corrective: bool, rng: np.random.Generator,
                  config: ExpertConfig = ExpertConfig()) -> None:
+        if config.search not in EXPERT_SEARCHES:
+            raise FilicError(f"the expert's search must be one of {', '.join(EXPERT_SEARCHES)}, not {config.search!r}")
         self.task, self.cfg, self.rng = task, config, rng
         self.corrective = corrective
         angle = rng.uniform(0.0, 2 * np.pi)
@@ -84,6 +95,8 @@ class ScriptedExpert:
         self._servo = np.zeros(2)  # visual correction of the inner loop's steady-state error (m)
         self._align_steps = 0
         self._following = False
+        self._search_centre = np.zeros(2)  # the blind search's centre: the target (m, world x/y) at the touch
+        self._search_ticks = 0
 
     def follow(self, command: np.ndarray) -> None:
         """Go on from ``command`` (m, world), the target the robot actually executed, not the expert's own.
@@ -110,12 +123,19 @@ class ScriptedExpert:
         it is 3 mm into the mouth."""
         if tip[2] > self.task.block_top - 0.001:
             if touching:
-                self.contact_z = float(tip[2])
-                self.phase = "search"
+                self._start_search(tip)
                 self._event("touch")
         elif tip[2] < self.task.block_top - 0.003:
             self.phase = "insert"
             self._event("insertion")
+
+    def _start_search(self, tip: np.ndarray) -> None:
+        """Search from the tip's height, the blind spiral centred on the present target."""
+        assert self.target is not None
+        self.contact_z = float(tip[2])
+        self.phase = "search"
+        self._search_centre = self.target[:2].copy()
+        self._search_ticks = 0
 
     def _move_towards(self, goal: np.ndarray, speed: float) -> bool:
         """Advance the target towards ``goal`` at ``speed``; True once it is there."""
@@ -128,6 +148,25 @@ class ScriptedExpert:
             return True
         self.target = self.target + delta / dist * step
         return False
+
+    def _direct_search_step(self, tip: np.ndarray) -> np.ndarray:
+        """The direct search's x/y step of the target (m): towards the hole at ``search_speed`` with a slight
+        wobble, never letting the command lead the peg by more than 4 mm."""
+        assert self.target is not None
+        cfg = self.cfg
+        to_hole = self.task.hole_xy - tip[:2]
+        dist = float(np.linalg.norm(to_hole))
+        wobble = self.rng.normal(0.0, cfg.wobble_m_s, 2) * OUTER_DT
+        step_xy = to_hole / max(dist, 1e-9) * min(dist, cfg.search_speed * OUTER_DT) + wobble
+        lead = self.target[:2] + step_xy - tip[:2]
+        if np.linalg.norm(lead) > 0.004:
+            step_xy = np.zeros(2)
+            if self._following:  # someone else's command ran ahead: bring it back to 4 mm ahead of the peg
+                ahead = tip[:2] + to_hole / max(dist, 1e-9) * min(dist, 0.004)
+                back = ahead - self.target[:2]
+                pull = 2 * cfg.search_speed * OUTER_DT
+                step_xy = back * min(1.0, pull / max(float(np.linalg.norm(back)), 1e-9))
+        return step_xy
 
     def _event(self, name: str) -> None:
         self.events.append((name, self._step))
@@ -181,20 +220,12 @@ class ScriptedExpert:
                 self.contact_z -= 0.0005
             elif press > 8.0:
                 self.contact_z += 0.0003
-            # slide the peg (not the command) towards the hole; friction makes the command lead the tip
-            to_hole = self.task.hole_xy - tip[:2]
-            dist = float(np.linalg.norm(to_hole))
-            wobble = self.rng.normal(0.0, cfg.wobble_m_s, 2) * OUTER_DT
-            step_xy = to_hole / max(dist, 1e-9) * min(dist, cfg.search_speed * OUTER_DT) + wobble
-            lead = self.target[:2] + step_xy - tip[:2]
-            if np.linalg.norm(lead) > 0.004:  # never let the command run more than 4 mm ahead of the peg
-                step_xy = np.zeros(2)
-                if self._following:  # someone else's command ran ahead: bring it back to 4 mm ahead of the peg
-                    ahead = tip[:2] + to_hole / max(dist, 1e-9) * min(dist, 0.004)
-                    back = ahead - self.target[:2]
-                    pull = 2 * cfg.search_speed * OUTER_DT
-                    step_xy = back * min(1.0, pull / max(float(np.linalg.norm(back)), 1e-9))
-            self.target = np.array([*(self.target[:2] + step_xy), self.contact_z - cfg.press_depth_m])
+            if cfg.search == "spiral":  # blind: the hole's side unknown, spiral around where it touched
+                xy = self._search_centre + spiral_offset(self._search_ticks)
+                self._search_ticks += 1
+            else:  # slide the peg (not the command) towards the hole; friction makes the command lead the tip
+                xy = self.target[:2] + self._direct_search_step(tip)
+            self.target = np.array([*xy, self.contact_z - cfg.press_depth_m])
             if tip[2] < self.task.block_top - 0.002:
                 self.phase = "insert"
                 self._event("insertion")
@@ -204,6 +235,5 @@ class ScriptedExpert:
             self._move_towards(goal, cfg.insert_speed)
             if press > 15.0 and tip[2] > self.task.block_top - 0.002:  # not in the mouth after all: back off, search
                 self.target[2] = tip[2] + 0.001
-                self.contact_z = float(tip[2])
-                self.phase = "search"
+                self._start_search(tip)
         return self.target.copy()
