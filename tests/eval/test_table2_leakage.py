@@ -24,6 +24,8 @@ def test_leakage_section_lists_every_variant() -> None:
                             "pos_ef_force": [0.5, 0.5, 0.3]})
     table = [line for line in lines if line.startswith("| EE position")]
     assert len(table) == 4 and "0.90" in table[1] and table[3].startswith("| EE position + EE force alone")
+    both = _leakage_lines({"pos": [0.6, 0.0, 0.2]}, {"pos": [0.1, 0.2, 0.3]})
+    assert "search on the face only" in "\n".join(both) and "| EE position | 0.10 | 0.20 | 0.30 |" in both
 
 
 def _eval(outcomes: list[bool]) -> dict:

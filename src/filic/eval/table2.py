@@ -264,7 +264,8 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
                  header: str, runs: dict[str, dict[str, Any]],
                  ensembled: dict[str, dict[str, Any]] | None = None,
                  leakage: dict[str, list[float]] | None = None, dagger: dict[str, Any] | None = None,
-                 action_steps: int = DEFAULT_ACTION_STEPS, searched: dict[str, Any] | None = None) -> Path:
+                 action_steps: int = DEFAULT_ACTION_STEPS, searched: dict[str, Any] | None = None,
+                 leakage_search: dict[str, list[float]] | None = None) -> Path:
     """``report.md``: our table beside the paper's, intervals, tests, training figures."""
     lines = [f"# Table II in simulation\n\n{header}\n",
              "| proprioceptive input | ours: success (95% Wilson CI) | successes | paper | mean time (s) | "
@@ -296,7 +297,7 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
     if dagger:
         lines += _dagger_lines(results, dagger)
     if leakage:
-        lines += _leakage_lines(leakage)
+        lines += _leakage_lines(leakage, leakage_search)
     lines += ["", "## Training", "",
               "Served weights: the checkpoint's exponential moving average of the weights when the EMA decay is "
               "above 0 (`filic/policy/ema.py`), else the last optimiser step's. Validation scores the served weights.",
@@ -387,7 +388,7 @@ def _failure_lines(results: dict[str, dict[str, Any]]) -> list[str]:
     return lines
 
 
-def cue_leakage(dataset: Path, seed: int = 0) -> dict[str, list[float]]:
+def cue_leakage(dataset: Path, seed: int = 0, search_only: bool = False) -> dict[str, list[float]]:
     """How much of the commanded lead (action - state, m, world) each cue reveals: held-out R^2 (per axis x, y, z)
     of a linear least-squares fit from each variant's low-dimensional inputs: the state alone, state + joint torque,
     state + estimated wrench (force and moment, the six channels ``pos_ef`` reads), and state + force alone
@@ -395,7 +396,10 @@ def cue_leakage(dataset: Path, seed: int = 0) -> dict[str, list[float]]:
 
     Under impedance control the measured joint torque holds K (q_hat - q), i.e. the previous command's lead over
     the arm: a policy given it can copy its own last action (the "copycat" shortcut of behaviour cloning with
-    proprioceptive history), which a high R^2 here exposes before any training."""
+    proprioceptive history), which a high R^2 here exposes before any training.
+
+    ``search_only``: only the frames of the expert's search on the face (from its ``touch`` to its ``insertion``
+    event): what each cue says about the correction itself. Empty when fewer than 50 such frames are recorded."""
     import numpy as np
 
     from filic.data.lerobot import LeRobotDataset
@@ -404,9 +408,17 @@ def cue_leakage(dataset: Path, seed: int = 0) -> dict[str, list[float]]:
     cols: dict[str, list[np.ndarray]] = {"observation.state": [], "observation.effort": [], "observation.wrench": [],
                                          "action": []}
     for i in range(ds.num_episodes):
+        frames = slice(None)
+        if search_only:
+            events = dict((name, step) for name, step in ds.episode_meta(i).get("events") or [])
+            if "touch" not in events or "insertion" not in events:
+                continue
+            frames = slice(int(events["touch"]), int(events["insertion"]))
         ep = ds.episode(i)
         for key in cols:
-            cols[key].append(np.asarray(ep[key], dtype=np.float64))
+            cols[key].append(np.asarray(ep[key], dtype=np.float64)[frames])
+    if sum(len(c) for c in cols["action"]) < 50:
+        return {}
     state, effort, wrench, action = (np.concatenate(cols[k]) for k in cols)
     lead = action[:, :3] - state[:, :3]
     return {
@@ -430,17 +442,27 @@ def heldout_r2(x: Any, y: Any, seed: int = 0) -> list[float]:
     return [round(float(v), 3) for v in 1.0 - resid.var(0) / np.maximum(y[test].var(0), 1e-18)]
 
 
-def _leakage_lines(leak: dict[str, list[float]]) -> list[str]:
+def _leakage_lines(leak: dict[str, list[float]], search: dict[str, list[float]] | None = None) -> list[str]:
     lines = ["", "## What each cue reveals about the commanded action", "",
              "Held-out R^2 of a linear fit of the commanded lead (action - state, per axis) from each variant's "
              "low-dimensional inputs, over every recorded frame (`cue_leakage` in `filic/eval/table2.py`). The "
              "measured joint torque carries the impedance term K (q_hat - q), the previous command's lead over "
              "the arm, so a policy can learn to repeat its own last motion (and to stay still when still) instead "
              "of reading the scene:", "", "| inputs | R^2 x | R^2 y | R^2 z |", "|---|---|---|---|"]
+    lines += _leakage_rows(leak)
+    if search:
+        lines += ["", "The same over the frames of the expert's search on the face only (from its touch to the "
+                  "insertion), what each cue says about the correction itself:", "",
+                  "| inputs | R^2 x | R^2 y | R^2 z |", "|---|---|---|---|", *_leakage_rows(search)]
+    return lines
+
+
+def _leakage_rows(leak: dict[str, list[float]]) -> list[str]:
+    rows = []
     for v, vals in leak.items():
         label = LABELS.get(v, "EE position + EE force alone (no moments)" if v == "pos_ef_force" else v)
-        lines.append(f"| {label} | " + " | ".join(f"{x:.2f}" for x in vals) + " |")
-    return lines
+        rows.append(f"| {label} | " + " | ".join(f"{x:.2f}" for x in vals) + " |")
+    return rows
 
 
 def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | None, seed: int, workers: int,
@@ -508,7 +530,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
             dagger["results"][v] = pool_evaluations(evals)
             dagger["rollout_success"][v] = rollout_success
         dagger["comparisons"] = _comparisons(dagger["results"])
-    leak = cue_leakage(data_root, seed)
+    leak, leak_search = cue_leakage(data_root, seed), cue_leakage(data_root, seed, search_only=True)
     seconds = time.perf_counter() - t0
     invocations = [*previous, {"seconds": round(seconds, 1), "stages": stage_s}]
     ran = ", ".join(f"{k} {v / 60:.1f}" for k, v in stage_s.items() if v >= 1.0) or "nothing (all reused)"
@@ -527,10 +549,12 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
               f"finished in OUT are reused).{history}")
     _bar_chart(out / "table2.png", results, f"Table II in simulation ({preset} preset, {trials} trials each)",
                dagger["results"] if dagger else None)
-    write_report(out, results, comparisons, header, runs, ensembled, leak, dagger, action_steps, searched)
+    write_report(out, results, comparisons, header, runs, ensembled, leak, dagger, action_steps, searched,
+                 leak_search)
     metrics: dict[str, Any] = {**results, "demos": collection.get("episodes"), "preset": preset,
                                "comparisons": comparisons, "trials": trials, "seeds": seeds, "seconds": seconds,
                                "invocations": invocations, "cue_leakage_r2": leak,
+                               "cue_leakage_search_r2": leak_search,
                                "paper": PAPER, "execution": "chunk", "action_steps": action_steps,
                                "with_temporal_ensembling": ensembled, "with_contact_search": searched,
                                "train_jobs": jobs,
