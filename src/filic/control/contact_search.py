@@ -48,6 +48,11 @@ class ContactSearchConfig:
                              "max_factor >= 1")
         return self
 
+    @classmethod
+    def from_mm(cls, amplitude_mm: float) -> ContactSearchConfig:
+        """The default search with this start radius (mm, a ``--contact-search-mm`` value), validated."""
+        return cls(amplitude_m=amplitude_mm / 1000).validate()
+
 
 def spiral_offset(ticks: int, config: ContactSearchConfig = ContactSearchConfig()) -> np.ndarray:
     """The search's x/y offset (m, world) ``ticks`` outer ticks into it: an Archimedean spiral, one turn every

@@ -38,10 +38,10 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     if args.demos < 3 or args.steps < 1 or args.trials < 1:
         raise FilicError("--demos must be at least 3, --steps and --trials at least 1")
-    if args.contact_search_mm:
+    if args.contact_search_mm:  # a one-line error now, not after the recording and the trainings
         from filic.control.contact_search import ContactSearchConfig
 
-        ContactSearchConfig(amplitude_m=args.contact_search_mm / 1000).validate()
+        ContactSearchConfig.from_mm(args.contact_search_mm)
     out = prepare_out(args.out)
     t0 = time.perf_counter()
     timings: dict[str, float] = {}

@@ -51,6 +51,7 @@ from filic.teleop.expert import EXPERT_SEARCHES
 VARIANTS = ("pos", "pos_jt", "pos_ef")
 PAPER = {"pos": 68.0, "pos_jt": 80.0, "pos_ef": 90.0}
 LABELS = {"pos": "EE position", "pos_jt": "EE position + joint torque", "pos_ef": "EE position + EE force"}
+LEAKAGE_LABELS = {**LABELS, "pos_ef_force": "EE position + EE force alone (no moments)"}  # cue_leakage's rows
 # The recording protocol of a new table2 / demo recording (``filic collect --command-noise-mm``,
 # ``--friction-compensation``): DART noise and the inner loop's friction feed-forward, both beyond the paper.
 # With 5 action steps, pos_ef scored 50/50 (seed 1) and 46/50 (seed 0) with them, 10/50 (seed 0) without
@@ -388,7 +389,7 @@ def _failure_lines(results: dict[str, dict[str, Any]]) -> list[str]:
     return lines
 
 
-def cue_leakage(dataset: Path, seed: int = 0, search_only: bool = False) -> dict[str, list[float]]:
+def cue_leakage(dataset: Path, seed: int = 0) -> tuple[dict[str, list[float]], dict[str, list[float]]]:
     """How much of the commanded lead (action - state, m, world) each cue reveals: held-out R^2 (per axis x, y, z)
     of a linear least-squares fit from each variant's low-dimensional inputs: the state alone, state + joint torque,
     state + estimated wrench (force and moment, the six channels ``pos_ef`` reads), and state + force alone
@@ -398,8 +399,9 @@ def cue_leakage(dataset: Path, seed: int = 0, search_only: bool = False) -> dict
     the arm: a policy given it can copy its own last action (the "copycat" shortcut of behaviour cloning with
     proprioceptive history), which a high R^2 here exposes before any training.
 
-    ``search_only``: only the frames of the expert's search on the face (from its ``touch`` to its ``insertion``
-    event): what each cue says about the correction itself. Empty when fewer than 50 such frames are recorded."""
+    Returns (over every frame, over the frames of the expert's search on the face only: from its ``touch`` to its
+    ``insertion`` event, what each cue says about the correction itself; the latter empty when fewer than 50 such
+    frames are recorded). The dataset is read once for both."""
     import numpy as np
 
     from filic.data.lerobot import LeRobotDataset
@@ -407,19 +409,28 @@ def cue_leakage(dataset: Path, seed: int = 0, search_only: bool = False) -> dict
     ds = LeRobotDataset.open(dataset)
     cols: dict[str, list[np.ndarray]] = {"observation.state": [], "observation.effort": [], "observation.wrench": [],
                                          "action": []}
+    searching: list[np.ndarray] = []
     for i in range(ds.num_episodes):
-        frames = slice(None)
-        if search_only:
-            events = dict((name, step) for name, step in ds.episode_meta(i).get("events") or [])
-            if "touch" not in events or "insertion" not in events:
-                continue
-            frames = slice(int(events["touch"]), int(events["insertion"]))
         ep = ds.episode(i)
         for key in cols:
-            cols[key].append(np.asarray(ep[key], dtype=np.float64)[frames])
-    if sum(len(c) for c in cols["action"]) < 50:
-        return {}
+            cols[key].append(np.asarray(ep[key], dtype=np.float64))
+        mask = np.zeros(len(cols["action"][-1]), dtype=bool)
+        events = dict((name, step) for name, step in ds.episode_meta(i).get("events") or [])
+        if "touch" in events and "insertion" in events:
+            mask[int(events["touch"]):int(events["insertion"])] = True
+        searching.append(mask)
     state, effort, wrench, action = (np.concatenate(cols[k]) for k in cols)
+    search = np.concatenate(searching)
+    every = _cue_fits(state, effort, wrench, action, seed)
+    if search.sum() < 50:
+        return every, {}
+    return every, _cue_fits(state[search], effort[search], wrench[search], action[search], seed)
+
+
+def _cue_fits(state: Any, effort: Any, wrench: Any, action: Any, seed: int) -> dict[str, list[float]]:
+    """``cue_leakage``'s held-out R^2 of the lead from each variant's inputs, over the frames given."""
+    import numpy as np
+
     lead = action[:, :3] - state[:, :3]
     return {
         "pos": heldout_r2(state, lead, seed),
@@ -460,8 +471,7 @@ def _leakage_lines(leak: dict[str, list[float]], search: dict[str, list[float]] 
 def _leakage_rows(leak: dict[str, list[float]]) -> list[str]:
     rows = []
     for v, vals in leak.items():
-        label = LABELS.get(v, "EE position + EE force alone (no moments)" if v == "pos_ef_force" else v)
-        rows.append(f"| {label} | " + " | ".join(f"{x:.2f}" for x in vals) + " |")
+        rows.append(f"| {LEAKAGE_LABELS[v]} | " + " | ".join(f"{x:.2f}" for x in vals) + " |")
     return rows
 
 
@@ -530,7 +540,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
             dagger["results"][v] = pool_evaluations(evals)
             dagger["rollout_success"][v] = rollout_success
         dagger["comparisons"] = _comparisons(dagger["results"])
-    leak, leak_search = cue_leakage(data_root, seed), cue_leakage(data_root, seed, search_only=True)
+    leak, leak_search = cue_leakage(data_root, seed)
     seconds = time.perf_counter() - t0
     invocations = [*previous, {"seconds": round(seconds, 1), "stages": stage_s}]
     ran = ", ".join(f"{k} {v / 60:.1f}" for k, v in stage_s.items() if v >= 1.0) or "nothing (all reused)"
@@ -685,10 +695,10 @@ def main(argv: list[str]) -> int:
                                                                   and args.train_threads < 1):
         raise FilicError("--train-jobs and --train-threads must be at least 1")
     check_protocol_flags(args.command_noise_mm, args.friction_compensation, args.block_height_mm)
-    if args.contact_search_mm:
+    if args.contact_search_mm:  # a one-line error now, not after the recording and the trainings
         from filic.control.contact_search import ContactSearchConfig
 
-        ContactSearchConfig(amplitude_m=args.contact_search_mm / 1000).validate()
+        ContactSearchConfig.from_mm(args.contact_search_mm)
     image_size = args.image_size or ("240x320" if args.preset == "paper" else "96x128")
     out = prepare_out(args.out)
     m = run_table2(out, args.preset, args.demos, args.trials, args.steps, args.seed, args.workers,
