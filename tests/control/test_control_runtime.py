@@ -91,12 +91,36 @@ def test_observation_contents(airbot):
     assert rot[2, 2] == pytest.approx(-1.0, abs=1e-6)  # tool pointing down
 
 
+def test_observation_truth_is_the_outer_ticks_mean_and_peak(airbot):
+    """The observation's true wrench is the mean of the outer tick's 80 physics steps, its peak their largest |F|:
+    a push on the tool during the first 10 steps of a tick reads an eighth of it in the mean, all of it as peak."""
+    plant = Plant(airbot, profile="ideal")
+    loop = ControlLoop(airbot, plant, LoopConfig(tare_ticks=0))
+    obs = loop.start()
+    tool = plant.model.site_bodyid[plant.tcp_site]
+    steps = {"n": 0}
+    inner_step = plant.step
+
+    def step(n: int = 1) -> None:
+        for _ in range(n):
+            plant.data.xfrc_applied[tool, :3] = [0.0, 0.0, -4.0] if steps["n"] < 10 else 0.0
+            steps["n"] += 1
+            inner_step(1)
+
+    plant.step = step  # type: ignore[method-assign]
+    obs = loop.step_outer(obs.ee_pos)
+    assert steps["n"] == 80 and obs.true_wrench is not None and obs.true_force_peak is not None
+    assert obs.true_wrench[2] == pytest.approx(4.0 / 8, rel=0.02)  # the robot holds the push: +f_z on the world
+    assert obs.true_force_peak == pytest.approx(4.0, rel=0.02)
+    assert np.linalg.norm(plant.true_wrench()[:3]) < 1e-9  # the last step alone reads nothing
+
+
 def test_wall_clock_mode_on_a_robot_without_physics(airbot):
     robot = KinematicRobot(6, airbot.home_q_rad)
     loop = ControlLoop(airbot, robot, LoopConfig(tare_ticks=0))
     assert loop.mode == "wall" and loop.steps_per_host == 0
     obs = loop.start()
-    assert obs.true_wrench is None  # no ground truth on hardware
+    assert obs.true_wrench is None and obs.true_force_peak is None  # no ground truth on hardware
     target = obs.ee_pos + np.array([0.0, 0.005, 0.0])
     for _ in range(3):
         obs = loop.step_outer(target)

@@ -36,6 +36,8 @@ def test_eval_metrics_and_determinism_across_workers(tiny_run, tmp_path):
     for key in ("success_rate", "ci95", "trials", "successes", "mean_time_s", "peak_force_n_median", "failures"):
         assert key in m
     assert m["trials"] == 2 and 0.0 <= m["ci95"][0] <= m["success_rate"] <= m["ci95"][1] <= 1.0
+    for t in m["per_trial"]:  # the peak of any 0.5 ms step is at least that of any 40 ms mean
+        assert t["peak_force_n"] >= t["peak_force_frame_n"] >= 0.0
     strip = lambda r: [{k: v for k, v in t.items()} for t in r["per_trial"]]  # noqa: E731
     assert strip(runs[1]) == strip(runs[2])
     failures = m["trials"] - m["successes"]

@@ -16,7 +16,7 @@ from filic.sim.tasks.peg_in_hole import BLOCK_TOP_M
 def test_table2_with_two_seeds_trains_each_variant_twice_and_pools(tmp_path: Path) -> None:
     out = tmp_path / "t2"
     argv = ["experiment", "table2", "--out", str(out), "--demos", "3", "--trials", "1", "--steps", "2",
-            "--seeds", "2", "--workers", "1", "--no-ensemble-eval"]
+            "--seeds", "2", "--workers", "1", "--no-ensemble-eval", "--image-size", "32x48"]
     assert cli_main(argv) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["seeds"] == 2

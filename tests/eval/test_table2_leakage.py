@@ -42,6 +42,7 @@ def test_pooling_several_trainings_sums_trials_and_keeps_each_seed() -> None:
     assert pooled["success_rate"] == 0.58 and pooled["ci95"] == list(wilson_interval(58, 100))
     assert pooled["per_seed"] == [{"successes": 50, "trials": 50}, {"successes": 8, "trials": 50}]
     assert pooled["mean_time_s"] == 4.0 and pooled["peak_force_n_median"] == 8.0
+    assert pooled["peak_force_frame_n_median"] is None  # trials recorded before the 40 ms peak existed
     single = pool_evaluations([_eval([True, False, False, False])])
     assert single["success_rate"] == 0.25 and single["peak_force_n_median"] == 2.0
     assert seed_suffix(0) == "" and seed_suffix(2) == "_seed2"

@@ -121,3 +121,30 @@ def test_bad_input(robot):
         Plant(robot, profile="nope")
     with pytest.raises(FilicError, match="payload mass"):
         Plant(robot, payloads=[Payload(-1.0)])
+
+
+def test_true_wrench_window_is_the_mean_and_peak_of_every_physics_step(robot):
+    """A force pulse on the tool for 20 of 80 physics steps: the window's mean is the mean of the 80 steps' true
+    wrenches, its peak the largest of them."""
+    import mujoco
+
+    plant = Plant(robot, profile="ideal", payloads=[Payload(1.0, offset_m=(0.05, 0.0, 0.0))])
+    _settle(plant, robot)
+    tool = plant.model.site_bodyid[plant.tcp_site]
+    plant.track_true_wrench()
+    per_step = []
+    for k in range(80):
+        plant.data.xfrc_applied[tool, :3] = [0.0, 5.0, 0.0] if k < 20 else 0.0
+        plant.step(1)
+        per_step.append(plant.true_wrench())
+    window = plant.true_wrench_window()
+    assert window is not None
+    mean, peak = window
+    np.testing.assert_allclose(mean, np.mean(per_step, axis=0), atol=1e-9)
+    assert mean[1] < -0.5  # the robot pushes back on what pushes it (less the payload's inertia)
+    assert peak == pytest.approx(max(np.linalg.norm(w[:3]) for w in per_step), rel=1e-9)
+    assert plant.true_wrench_window() is None  # the window starts again, empty
+    plant.track_true_wrench(False)
+    plant.step(8)
+    assert plant.true_wrench_window() is None
+    mujoco.mj_resetData(plant.model, plant.data)

@@ -118,6 +118,12 @@ class FaultyRobot:
     def true_wrench(self) -> np.ndarray:
         return np.asarray(self.inner.true_wrench())
 
+    def track_true_wrench(self, on: bool = True) -> None:
+        self.inner.track_true_wrench(on)
+
+    def true_wrench_window(self) -> tuple[np.ndarray, float] | None:
+        return self.inner.true_wrench_window()  # type: ignore[no-any-return]
+
     def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
         pos, rot = self.inner.tcp_pose()
         return np.asarray(pos), np.asarray(rot)

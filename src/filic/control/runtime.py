@@ -134,11 +134,14 @@ class Observation:
     ee_pos: np.ndarray  # m, TCP position from the twin at q
     ee_quat: np.ndarray  # w x y z, TCP orientation (world from TCP)
     wrench: np.ndarray  # (6,) estimated: force N, torque Nm about the TCP
-    true_wrench: np.ndarray | None  # (6,) from the plant when simulated, None on hardware
+    # (6,) from the plant when simulated, None on hardware: the mean over the physics steps since the previous
+    # observation (one outer tick in ``step_outer``) where the robot tracks its truth (``Plant``), else this step's
+    true_wrench: np.ndarray | None
     q_hat: np.ndarray  # rad, the set-point sent last
     target: np.ndarray  # m, the target position the IK aimed at (after the safety limits)
     reachable: bool
     holding: str | None  # why the arm holds (watchdog, force_limit, nan_reading, ...), None when tracking
+    true_force_peak: float | None = None  # N, the largest true |F| at any physics step of that window (simulated)
 
 
 @dataclass(frozen=True)
@@ -210,6 +213,9 @@ class ControlLoop:
         true_wrench = getattr(robot, "true_wrench", None)
         self._true_wrench: Callable[[], np.ndarray] | None = (
             true_wrench if cfg.ground_truth and callable(true_wrench) else None)
+        window = getattr(robot, "true_wrench_window", None)
+        self._true_window: Callable[[], tuple[np.ndarray, float] | None] | None = (
+            window if self._true_wrench is not None and callable(window) else None)
         # run-time state
         self.tick = 0  # host ticks since start (after the tare)
         self.physics_steps = 0  # physics steps since start (after the tare)
@@ -324,6 +330,8 @@ class ControlLoop:
             self.estimator.tare(readings)
         self.tick = 0
         self.physics_steps = 0
+        if self._true_window is not None:
+            self.robot.track_true_wrench(True)  # type: ignore[attr-defined]  # the window starts at t = 0
         self._wall_t0 = time.perf_counter()
         self._last_start = None
         self._t_command = self.t
@@ -511,10 +519,16 @@ class ControlLoop:
         s = self.state
         pos, rot = self.twin.tcp_pose()
         ik = self.last_ik
-        true = self._true_wrench() if self._true_wrench is not None else None
+        true, peak = None, None
+        window = self._true_window() if self._true_window is not None else None
+        if window is not None:
+            true, peak = window
+        elif self._true_wrench is not None:
+            true = self._true_wrench()
+            peak = float(np.linalg.norm(true[:3]))
         return Observation(
             t=self.t, q=s.q.copy(), v=s.v.copy(), tau=s.tau.copy(), ee_pos=pos, ee_quat=mat_to_quat(rot),
             wrench=self.wrench.copy(), true_wrench=None if true is None else np.asarray(true).copy(),
             q_hat=self.q_set.copy(), target=self._ik_target.copy(),
-            reachable=True if ik is None else ik.reachable, holding=self.hold_reason,
+            reachable=True if ik is None else ik.reachable, holding=self.hold_reason, true_force_peak=peak,
         )

@@ -8,7 +8,9 @@ noise on the executed command, the inner loop's friction feed-forward) and feeds
 on the plant (torque scale + friction, as the environment does) and share the loop's tare; ``+stiction`` also
 shrinks residuals by the friction's static band.
 
-Per variant, force norms (N) over the host ticks, against the plant's true contact force at the same tick:
+Per variant, force norms (N) over the host ticks, against the plant's true contact force over the same tick (the
+mean of its 8 physics steps: one step's contact force flickers, ``filic.sim.plant``; this takes the window the
+loop's observation would otherwise have, and the expert does not read the truth):
 free air (true |F| < 0.05 N): median, 95th percentile, and the share above the expert's 4 N touch threshold;
 contact (true |F| >= 1 N): median estimate, median error |F_est - F_true|; and the AUC, the probability that a
 contact tick reads a larger force than a free-air tick (0.5: the norm says nothing about contact; 1: a threshold
@@ -86,7 +88,8 @@ def run_episode(job: EpisodeJob) -> dict[str, Any]:
 
     def log(lp: Any) -> None:
         s = lp.state
-        truth.append(env.plant.true_wrench()[:3].copy())
+        window = env.plant.true_wrench_window()  # the 8 physics steps since the last host tick (this reading's)
+        truth.append((env.plant.true_wrench() if window is None else window[0])[:3].copy())
         for name, est in variants.items():
             estimates[name].append(est.update_arrays(s.q, s.v, s.tau, s.t)[:3].copy())
 

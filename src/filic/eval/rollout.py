@@ -3,7 +3,8 @@
 Policy (25 Hz) -> EE target -> IK -> impedance at 2 kHz -> plant. Trial i always uses the
 environment seed ``seed + i`` (hole perturbation), the same for every checkpoint and whatever the number of
 worker processes; the policy is deterministic (z = 0, eval mode, one torch thread per worker).
-Per trial: success, time to insert (s), peak true contact force (N, plant truth). Failed trials are kept as
+Per trial: success, time to insert (s), peak true contact force (N, plant truth: the largest at any 0.5 ms
+physics step, and the largest 40 ms mean). Failed trials are kept as
 frame strips (``OUT/failures/trial_XXX.png``) so a person can see how they failed.
 ``--trace 0,3`` also keeps those trials' per-tick state, command and wrench (``OUT/traces/trace_XXX.csv`` and a
 plot of the tip's height, the commanded lead and the estimated vs true force), to see why a policy stalls.
@@ -129,7 +130,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
                                action_steps=job.action_steps)
     obs, _ = env.reset(seed=job.seed)
     policy.reset()
-    peak = 0.0
+    peak = peak_frame = 0.0
     strip: list[np.ndarray] = []
     info: dict[str, Any] = {"success": False}
     steps = 0
@@ -145,7 +146,8 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         if job.keep_frames and (steps - 1) % STRIP_EVERY == 0:
             strip.append(np.concatenate([obs["observation.images.eye_side"], obs["observation.images.eye_arm"]], 0))
         obs, _, terminated, truncated, info = env.step(action)
-        peak = max(peak, float(np.linalg.norm(obs["observation.wrench_true"][:3])))
+        peak = max(peak, float(info.get("true_force_peak_n") or 0.0))  # the largest of every physics step's
+        peak_frame = max(peak_frame, float(np.linalg.norm(obs["observation.wrench_true"][:3])))  # of 40 ms means
         if terminated or truncated:
             break
     success = bool(info["success"])
@@ -156,6 +158,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         "steps": steps,
         "time_s": steps / 25.0 if success else None,
         "peak_force_n": peak,
+        "peak_force_frame_n": peak_frame,
         "holding": info.get("holding"),
         "final_tcp_m": [float(x) for x in info.get("tcp_true", np.zeros(3))],
         "hole_xy_m": [float(x) for x in info.get("hole_xy", np.zeros(2))],
@@ -220,11 +223,13 @@ def _save_trace(out: Path, trial: dict[str, Any], rows: list[list[float]]) -> No
 
 def summarize_trials(per_trial: list[dict[str, Any]]) -> dict[str, Any]:
     """The contract's figures of a list of trial results: success rate, Wilson 95 % interval, trials, successes,
-    mean time to insert (s, successful trials), median peak true contact force (N), and where the failures ended
-    (``filic.eval.failures``)."""
+    mean time to insert (s, successful trials), median peak true contact force (N; the largest at any 0.5 ms
+    physics step, impacts included) and median peak of the 40 ms means (N; what a 25 Hz sensor would show; trials
+    recorded before it existed have none), and where the failures ended (``filic.eval.failures``)."""
     successes = sum(bool(r["success"]) for r in per_trial)
     times = [r["time_s"] for r in per_trial if r["success"]]
     peaks = [r["peak_force_n"] for r in per_trial]
+    frame_peaks = [r["peak_force_frame_n"] for r in per_trial if r.get("peak_force_frame_n") is not None]
     return {
         "success_rate": successes / len(per_trial),
         "ci95": list(wilson_interval(successes, len(per_trial))),
@@ -232,6 +237,7 @@ def summarize_trials(per_trial: list[dict[str, Any]]) -> dict[str, Any]:
         "successes": successes,
         "mean_time_s": float(np.mean(times)) if times else None,
         "peak_force_n_median": float(np.median(peaks)) if peaks else None,
+        "peak_force_frame_n_median": float(np.median(frame_peaks)) if frame_peaks else None,
         "failures": failure_summary(per_trial),
     }
 

@@ -270,11 +270,13 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
     """``report.md``: our table beside the paper's, intervals, tests, training figures."""
     lines = [f"# Table II in simulation\n\n{header}\n",
              "| proprioceptive input | ours: success (95% Wilson CI) | successes | paper | mean time (s) | "
-             "median peak force (N) |",
+             "median peak force (N): any 0.5 ms step, 40 ms mean |",
              "|---|---|---|---|---|---|"]
     for v, r in results.items():
         t = "-" if r.get("mean_time_s") is None else f"{r['mean_time_s']:.2f}"
         f = "-" if r.get("peak_force_n_median") is None else f"{r['peak_force_n_median']:.1f}"
+        if r.get("peak_force_frame_n_median") is not None:
+            f += f", {r['peak_force_frame_n_median']:.1f}"
         per_seed = r.get("per_seed") or []
         counts = f"{r['successes']}/{r['trials']}"
         if len(per_seed) > 1:

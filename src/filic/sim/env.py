@@ -5,8 +5,9 @@ loop (IK -> impedance at 2 kHz -> plant) runs 10 host ticks; the observation com
 
 Observation keys are the dataset's (``filic.data``): ``observation.state`` (TCP position, m),
 ``observation.effort`` (measured joint torque, Nm), ``observation.wrench`` (estimated, robot-on-environment at
-the TCP, world frame), ``observation.wrench_true`` (plant ground truth: analysis only, never a policy input),
-``observation.joint_pos``/``observation.joint_vel``, ``observation.images.eye_arm``/``eye_side`` (uint8 HxWx3).
+the TCP, world frame), ``observation.wrench_true`` (plant ground truth, the mean over the step's 80 physics
+steps: analysis only, never a policy input; ``info["true_force_peak_n"]`` is the largest true |F| at any of
+them), ``observation.joint_pos``/``observation.joint_vel``, ``observation.images.eye_arm``/``eye_side`` (uint8 HxWx3).
 """
 
 from __future__ import annotations
@@ -122,7 +123,7 @@ class PegInHoleEnv(gym.Env):
         success = self.task.success(tcp)
         truncated = self.steps >= self.cfg.task.max_steps and not success
         info = {"success": success, "tcp_true": tcp, "holding": obs.holding, "hole_xy": self.task.hole_xy.copy(),
-                "block_top_m": self.task.block_top}
+                "block_top_m": self.task.block_top, "true_force_peak_n": obs.true_force_peak}
         return self._observe(obs), float(success), success, truncated, info
 
     def _observe(self, obs: Observation) -> dict[str, np.ndarray]:

@@ -10,6 +10,11 @@ The plant is the robot's MJCF (or a scene that includes it) with a mismatch prof
   believes it produces (its current reading), not the torque at the joint.
 
 Ground truth (``true_wrench``, ``wrist_ft``) comes from the plant alone and is never an estimator input.
+A contact force flickers from one 0.5 ms physics step to the next (a box on a box loses and regains contact, a
+jerked peg bounces): measured on an expert's search, the peg touched the face in 27-66 % of the steps, and the
+last step's force of a 40 ms frame was uncorrelated with the frame's mean (r = -0.2 to 0.7). So one step's
+``true_wrench`` is no 25 Hz signal: ``track_true_wrench`` makes every physics step count, and
+``true_wrench_window`` gives the mean over the steps since its last call and their peak force.
 Sign convention of every wrench in FILIC: the wrench the robot EXERTS ON its environment, force (N) and torque
 (Nm) about the TCP point, in the world frame unless a ``_tcp`` name says the TCP frame. A mass m hanging from
 the tool therefore reads f_z = +m g (the robot holds it up); pressing the tool down on a table reads f_z < 0.
@@ -31,6 +36,11 @@ from filic.robots.model import actuator_indices, compile_spec, joint_indices, lo
 from filic.sim.profiles import MismatchProfile, get_profile
 
 GRAVITY = 9.81  # m/s^2, used for every payload figure in FILIC (the paper's Fig. 4 uses 9.81)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for 3-vectors (np.cross costs several times more at this size, once a physics step)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 @dataclass(frozen=True)
@@ -155,6 +165,10 @@ class Plant:
         if robot.ft_site is not None:
             self._ft_force = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SENSOR, "wrist_force")
             self._ft_torque = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SENSOR, "wrist_torque")
+        self._tracking = False
+        self._window_sum = np.zeros(6)  # sum over the window's physics steps of the true wrench (force, torque)
+        self._window_steps = 0
+        self._window_peak = 0.0
         self.set_joint_state(robot.home_q_rad)
 
     # -- RobotInterface -------------------------------------------------------------------------------
@@ -222,8 +236,21 @@ class Plant:
         self._rng = np.random.default_rng(seed)
 
     def step(self, n: int = 1) -> None:
-        """Advance ``n`` physics steps with the motor command in force."""
-        mujoco.mj_step(self.model, self.data, nstep=n)
+        """Advance ``n`` physics steps with the motor command in force (each counted in the true-wrench window
+        while ``track_true_wrench`` is on)."""
+        if not self._tracking:
+            mujoco.mj_step(self.model, self.data, nstep=n)
+            return
+        m, d = self.model, self.data
+        for _ in range(n):
+            mujoco.mj_step(m, d)
+            self._window_steps += 1
+            if d.ncon == 0 and not len(self._payload_ids) and not d.xfrc_applied.any():
+                continue  # nothing touches the robot: a zero wrench
+            force, torque = self._true_force_and_torque()
+            self._window_sum[:3] += force
+            self._window_sum[3:] += torque + _cross(d.subtree_com[self._root] - d.site_xpos[self.tcp_site], force)
+            self._window_peak = max(self._window_peak, float(np.sqrt(force @ force)))
 
     def set_joint_state(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
         """Teleport the arm (simulation only): positions (rad) and velocities (rad/s)."""
@@ -245,22 +272,45 @@ class Plant:
             3, 3
         ).copy()
 
+    def _true_force_and_torque(self) -> tuple[np.ndarray, np.ndarray]:
+        """The robot's force on its environment (N, world) and its torque (Nm) about the robot's centre of mass
+        (``subtree_com`` of its root), at the present physics step."""
+        m, d = self.model, self.data
+        mujoco.mj_rnePostConstraint(m, d)
+        total = -d.cfrc_ext[self._robot_bodies].sum(axis=0)  # on the environment = minus on the robot
+        if len(self._payload_ids):
+            total = total + d.cfrc_int[self._payload_ids].sum(axis=0)
+        return total[3:], total[:3]
+
     def true_wrench(self) -> np.ndarray:
-        """Ground-truth wrench (6,) the robot exerts on its environment at the TCP, world frame.
+        """Ground-truth wrench (6,) the robot exerts on its environment at the TCP, world frame, at this physics
+        step (``true_wrench_window`` for a mean over many).
 
         Sums the contact (and applied) forces on the robot's bodies and the interaction forces of payloads,
         referred to the TCP point. Runs MuJoCo's post-constraint pass; call it at analysis rates only.
         """
-        m, d = self.model, self.data
-        mujoco.mj_rnePostConstraint(m, d)
-        centre = d.subtree_com[self._root]
-        total = -d.cfrc_ext[self._robot_bodies].sum(axis=0)  # on the environment = minus on the robot
-        if len(self._payload_ids):
-            total = total + d.cfrc_int[self._payload_ids].sum(axis=0)
-        torque_c, force = total[:3], total[3:]
-        tcp = d.site_xpos[self.tcp_site]
-        torque_tcp = torque_c + np.cross(centre - tcp, force)
+        force, torque_c = self._true_force_and_torque()
+        d = self.data
+        torque_tcp = torque_c + np.cross(d.subtree_com[self._root] - d.site_xpos[self.tcp_site], force)
         return np.concatenate([force, torque_tcp])
+
+    def track_true_wrench(self, on: bool = True) -> None:
+        """Count every physics step's true wrench in the window of ``true_wrench_window`` (it costs about 20 us
+        a step in contact, nothing in free air); the window starts empty."""
+        self._tracking = on
+        self.true_wrench_window()
+
+    def true_wrench_window(self) -> tuple[np.ndarray, float] | None:
+        """The mean true wrench (6,; N, Nm about the TCP, world frame, robot on environment) over the physics
+        steps since the last call, and the largest true force norm (N) at any of them; the window then
+        starts again. None when no step was counted (tracking off, or no step since the last call)."""
+        if not self._window_steps:
+            return None
+        wrench = self._window_sum / self._window_steps
+        peak = self._window_peak
+        self._window_sum = np.zeros(6)
+        self._window_steps, self._window_peak = 0, 0.0
+        return wrench, peak
 
     def contact_active(self) -> bool:
         """Whether any robot body touches anything."""
