@@ -161,3 +161,47 @@ def test_relative_actions_train_serve_and_export(tiny_dataset: Path, tmp_path: P
     torch_policy = FilicPolicy.load(run, backend="torch", ensemble=False)
     for obs in _episode_obs(tiny_dataset, 1)[:3]:
         np.testing.assert_allclose(onnx_policy.predict_chunk(obs), torch_policy.predict_chunk(obs), atol=1e-5)
+
+
+def test_motion_ticks_train_serve_and_export(tiny_dataset: Path, tmp_path: Path) -> None:
+    """``motion_ticks``: the samples carry s_t - s_t-k (the episode's first state before it), normalised with the
+    training split's statistics; serving keeps the states ``act`` saw (queued ticks too) and computes the same
+    displacement; torch and ONNX agree; a policy without it keeps ACT's inputs."""
+    from filic.policy.dataset import ChunkDataset, split_episodes, state_motion
+
+    states = np.arange(12, dtype=np.float32).reshape(4, 3)
+    np.testing.assert_array_equal(state_motion(states, 2), [[0] * 3, [3] * 3, [6] * 3, [6] * 3])
+    run = tmp_path / "motion"
+    args = ["--dataset", str(tiny_dataset), "--out", str(run), "--steps", "3", "--val-every", "0",
+            *tiny_set_args(), "--set", "motion_ticks=3"]
+    assert train.main(args) == 0
+    policy = FilicPolicy.load(run, backend="torch", ensemble=False, action_steps=2)
+    model = policy.model
+    assert model.config.motion_ticks == 3 and model.motion_norm is not None
+    ds = LeRobotDataset.open(tiny_dataset)
+    train_eps, _ = split_episodes(ds.num_episodes, 0.1, 0)
+    chunks = ChunkDataset(ds, train_eps, model.config)
+    stats = chunks.motion_stats()
+    np.testing.assert_allclose(model.motion_norm.mean.numpy(), stats["mean"], atol=1e-6)
+    np.testing.assert_allclose(model.motion_norm.std.numpy(), np.maximum(stats["std"], 1e-4), atol=1e-6)
+    ep = ds.episode(train_eps[0])["observation.state"]
+    np.testing.assert_allclose(chunks[5]["motion"].numpy(), ep[5] - ep[2], atol=1e-7)
+    obs = _episode_obs(tiny_dataset)[:6]
+    seen = []
+    original = policy.predict_chunk
+    policy.predict_chunk = lambda o: (seen.append(policy.inputs(o)["motion"][0].copy()), original(o))[1]  # type: ignore[method-assign]
+    for o in obs:  # forward passes at ticks 0, 2, 4 (two targets each); ticks 1, 3, 5 are served from the queue
+        policy.act(o)
+    s = np.array([o["observation.state"] for o in obs])
+    np.testing.assert_allclose(seen, [s[0] - s[0], s[2] - s[0], s[4] - s[1]], atol=1e-7)
+    policy.reset()
+    assert np.all(policy.inputs(obs[4])["motion"] == 0.0)  # a new episode: no motion yet
+    onnx_policy = FilicPolicy.load(run, backend="onnx", ensemble=False)
+    torch_policy = FilicPolicy.load(run, backend="torch", ensemble=False)
+    for o in obs[:4]:
+        onnx_policy.act(o)
+        torch_policy.act(o)
+        np.testing.assert_allclose(onnx_policy.predict_chunk(o), torch_policy.predict_chunk(o), atol=1e-5)
+    assert "motion" in [i.name for i in onnx.load(str(onnx_policy._run.path)).graph.input]
+    plain = FilicModel(make_config("cpu", "pos_ef", **TINY))
+    assert plain.motion_proj is None and plain.extra_pos.num_embeddings == 2

@@ -68,6 +68,11 @@ class FilicConfig:
     # normalised with the training split's statistics of that offset) and inference adds s_t back; the lead
     # of a command over the peg is then the output itself, not a small difference of two 0.3 m numbers
     relative_actions: bool = False
+    # > 0: the policy also reads the EE's displacement over the last ``motion_ticks`` outer ticks, s_t - s_t-k (m,
+    # robot base frame; before the episode's first frame, s_0 stands in), as one more encoder token (beyond the
+    # paper; the same for every variant). A memoryless policy cannot tell where in a demonstrated motion it is
+    # (a blind spiral's phase); its recent motion shows it. 0: ACT's single observation
+    motion_ticks: int = 0
     image_size: tuple[int, int] = (240, 320)
     fps: float = 25.0
     # vision backbone
@@ -144,6 +149,7 @@ class FilicConfig:
             (not self.relative_actions or self.state_dim == self.action_dim, "relative_actions needs state_dim == "
              "action_dim (the action and the state both the EE position)"),
             (self.keyframe_weight >= 0.0, "keyframe_weight (>= 0)"),
+            (0 <= self.motion_ticks <= 250, "motion_ticks (0..250)"),
             (self.keyframe_weight == 0.0 or self.state_dim == self.action_dim, "keyframe_weight needs state_dim == "
              "action_dim (the arm's start pose is the command before the first)"),
         ]

@@ -3,7 +3,8 @@
 Past the end of an episode the chunk repeats the last action and ``action_is_pad`` is True there (the loss
 and the CVAE encoder ignore padded entries). Camera frames come from the dataset's decoded memmap cache and
 are resized to the preset's size when they differ. The validation split is by episode and seeded. With
-``keyframe_weight`` > 0 each sample also carries its loss ``weight`` (``keyframe_weights``).
+``keyframe_weight`` > 0 each sample also carries its loss ``weight`` (``keyframe_weights``), with
+``motion_ticks`` > 0 the EE's recent displacement ``motion`` (``state_motion``).
 """
 
 from __future__ import annotations
@@ -129,7 +130,7 @@ class ChunkDataset(Dataset[dict[str, torch.Tensor]]):
         self.ds = ds
         self.cache_dir = cache_dir
         k = config.chunk_size
-        states, cues, actions, frames, chunk_idx, pad = [], [], [], [], [], []
+        states, cues, actions, frames, chunk_idx, pad, motions = [], [], [], [], [], [], []
         offset = 0
         for e in episodes:
             cols = ds.episode(e)
@@ -137,6 +138,8 @@ class ChunkDataset(Dataset[dict[str, torch.Tensor]]):
             length = int(meta["length"])
             lo = int(meta["dataset_from_index"])
             states.append(select(cols[config.state_key], None).reshape(length, -1))
+            if config.motion_ticks:
+                motions.append(state_motion(states[-1], config.motion_ticks))
             actions.append(select(cols[config.action_key], None).reshape(length, -1))
             if config.cue_key is not None:
                 cues.append(select(cols[config.cue_key].reshape(length, -1), config.cue_indices))
@@ -150,6 +153,7 @@ class ChunkDataset(Dataset[dict[str, torch.Tensor]]):
         self.state = torch.from_numpy(np.concatenate(states))
         self.action = torch.from_numpy(np.concatenate(actions))
         self.cue = torch.from_numpy(np.concatenate(cues)) if cues else None
+        self.motion = torch.from_numpy(np.concatenate(motions)) if motions else None
         self.frame_index = np.concatenate(frames)
         self.chunk_index = torch.from_numpy(np.concatenate(chunk_idx))
         self.is_pad = torch.from_numpy(np.concatenate(pad))
@@ -163,6 +167,13 @@ class ChunkDataset(Dataset[dict[str, torch.Tensor]]):
         """Mean and std (m) over every sample and chunk step of a_t+i - s_t, padded steps left out."""
         offsets = (self.action[self.chunk_index] - self.state[:, None, :]).double()[~self.is_pad]
         return {"mean": offsets.mean(0).tolist(), "std": offsets.std(0).tolist()}
+
+    def motion_stats(self) -> dict[str, list[float]]:
+        """Mean and std (m) over every sample of the EE's displacement s_t - s_t-k (``motion_ticks``)."""
+        if self.motion is None:
+            raise FilicError("motion statistics need motion_ticks > 0")
+        motion = self.motion.double()
+        return {"mean": motion.mean(0).tolist(), "std": motion.std(0).tolist()}
 
     def frames(self) -> dict[str, np.ndarray]:
         """camera key -> (N, h, w, 3) uint8 frames at the policy's size (opened lazily)."""
@@ -185,9 +196,18 @@ class ChunkDataset(Dataset[dict[str, torch.Tensor]]):
         }
         if self.cue is not None:
             sample["cue"] = self.cue[i]
+        if self.motion is not None:
+            sample["motion"] = self.motion[i]
         if self.weight is not None:
             sample["weight"] = self.weight[i]
         return sample
+
+
+def state_motion(states: np.ndarray, ticks: int) -> np.ndarray:
+    """Per frame t of one episode (T, S), s_t - s_max(t - ticks, 0): the displacement over the last ``ticks``
+    frames, the first frame standing in for those before it (as ``FilicPolicy`` does at an episode's start)."""
+    past = states[np.maximum(np.arange(len(states)) - ticks, 0)]
+    return (states - past).astype(np.float32)
 
 
 def command_changes(action: np.ndarray, start: np.ndarray) -> np.ndarray:

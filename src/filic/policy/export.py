@@ -1,8 +1,9 @@
 """ONNX export of the inference graph (z = 0, no CVAE encoder) and optional int8 dynamic quantisation.
 
-Graph inputs: ``images`` uint8 (B, n, 3, H, W) at the policy's size, ``state`` float32 (B, S) raw, and for the
-cue variants ``cue`` float32 (B, C) raw. Output: ``actions`` float32 (B, k, A), de-normalised (EE target
-position in m for the peg task). Normalisation is inside the graph, so a runtime only stacks camera frames.
+Graph inputs: ``images`` uint8 (B, n, 3, H, W) at the policy's size, ``state`` float32 (B, S) raw, for the
+cue variants ``cue`` float32 (B, C) raw, and with ``motion_ticks`` ``motion`` float32 (B, S) (m). Output:
+``actions`` float32 (B, k, A), de-normalised (EE target position in m for the peg task). Normalisation is
+inside the graph, so a runtime only stacks camera frames.
 """
 
 from __future__ import annotations
@@ -32,10 +33,9 @@ class InferenceGraph(nn.Module):
         super().__init__()
         self.model = model
 
-    def forward(self, images: torch.Tensor, state: torch.Tensor, cue: torch.Tensor | None = None) -> torch.Tensor:
-        batch = {"images": images, "state": state}
-        if cue is not None:
-            batch["cue"] = cue
+    def forward(self, images: torch.Tensor, state: torch.Tensor, *rest: torch.Tensor) -> torch.Tensor:
+        """``rest``: the further inputs in ``input_names`` order (cue, motion, where the model has them)."""
+        batch = {"images": images, "state": state, **dict(zip(input_names(self.model)[2:], rest, strict=True))}
         out = self.model(batch, use_posterior=False).actions
         return self.model.denormalize_actions(out, batch)
 
@@ -45,13 +45,15 @@ def example_inputs(model: FilicModel, batch: int = 1) -> tuple[torch.Tensor, ...
     h, w = cfg.image_size
     images = torch.zeros(batch, len(cfg.camera_keys), 3, h, w, dtype=torch.uint8)
     state = torch.zeros(batch, cfg.state_dim)
-    if model.has_cue:
-        return images, state, torch.zeros(batch, cfg.cue_dim)
-    return images, state
+    cue = (torch.zeros(batch, cfg.cue_dim),) if model.has_cue else ()
+    motion = (torch.zeros(batch, cfg.state_dim),) if model.motion_proj is not None else ()
+    return images, state, *cue, *motion
 
 
 def input_names(model: FilicModel) -> list[str]:
-    return ["images", "state", "cue"] if model.has_cue else ["images", "state"]
+    """The graph's inputs in order: images, state, then cue and motion where the model reads them."""
+    cue = ["cue"] if model.has_cue else []
+    return ["images", "state", *cue, *(["motion"] if model.motion_proj is not None else [])]
 
 
 def export_onnx(model: FilicModel, path: str | os.PathLike[str]) -> Path:

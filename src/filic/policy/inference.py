@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import os
+from collections import deque
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -139,6 +140,8 @@ class FilicPolicy:
         self.ensemble = ensemble
         self.action_steps = action_steps
         self._queue: list[np.ndarray] = []  # the chunk's targets still to execute (action_steps > 1)
+        # the states of this episode's last motion_ticks + 1 ticks (``motion_ticks``), oldest first
+        self._states: deque[np.ndarray] = deque(maxlen=self.config.motion_ticks + 1)
         if self.compiled:
             self._compile_now()
 
@@ -150,7 +153,8 @@ class FilicPolicy:
         obs[cfg.state_key] = np.zeros(cfg.state_dim)
         if cfg.cue_key is not None:
             obs[cfg.cue_key] = np.zeros(max(cfg.cue_indices) + 1 if cfg.cue_indices else cfg.cue_dim)
-        dummy = self.inputs(obs)  # the very layout (strides included) that act() hands to the compiled graph
+        dummy = self.inputs(obs)
+        self._states.clear()  # the very layout (strides included) that act() hands to the compiled graph
         log.info("compiling the %s policy with torch.compile (tens of seconds, once per process)", cfg.preset)
         try:
             with _inductor_options(self._run.device):  # the only compilation: act() gets this layout (tested)
@@ -189,12 +193,15 @@ class FilicPolicy:
 
     # ---- running ------------------------------------------------------------------------------------------
     def reset(self) -> None:
-        """Start a new episode (clears the temporal ensemble and the open-loop queue)."""
+        """Start a new episode (clears the temporal ensemble, the open-loop queue and the motion history)."""
         self.ensembler.reset()
         self._queue.clear()
+        self._states.clear()
 
     def inputs(self, obs: Mapping[str, Any]) -> dict[str, np.ndarray]:
-        """Validated batch-1 arrays for the backend: images uint8 (1, n, 3, h, w), state, cue float32 (1, .)."""
+        """Validated batch-1 arrays for the backend: images uint8 (1, n, 3, h, w), state, cue float32 (1, .), and
+        with ``motion_ticks`` the motion (1, S): the state minus the oldest that ``act`` kept (this one's, if
+        none)."""
         cfg = self.config
         missing = [k for k in self.required_keys if k not in obs]
         if missing:
@@ -216,6 +223,8 @@ class FilicPolicy:
         out["state"] = self._vector(obs, cfg.state_key, None, cfg.state_dim)
         if cfg.cue_key is not None:
             out["cue"] = self._vector(obs, cfg.cue_key, cfg.cue_indices, cfg.cue_dim)
+        if cfg.motion_ticks:
+            out["motion"] = out["state"] - (self._states[0] if self._states else out["state"])
         return out
 
     @staticmethod
@@ -237,7 +246,11 @@ class FilicPolicy:
         return np.asarray(self._run(self.inputs(obs)), dtype=np.float64)
 
     def act(self, obs: Mapping[str, Any]) -> np.ndarray:
-        """One policy tick: the next EE target (A,), ensembled, or the next of the chunk's ``action_steps``."""
+        """One policy tick: the next EE target (A,), ensembled, or the next of the chunk's ``action_steps``.
+        Call it every tick, as it keeps the state history of ``motion_ticks`` (also on ticks served from the
+        queue)."""
+        if self.config.motion_ticks:
+            self._states.append(self._vector(obs, self.config.state_key, None, self.config.state_dim))
         if self._queue:
             return self._queue.pop(0)
         chunk = self.predict_chunk(obs)

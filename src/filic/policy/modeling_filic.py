@@ -6,9 +6,10 @@ Data path of one forward pass (B = batch, n = cameras, k = chunk size, all norma
 images uint8 (B, n, 3, H, W) -> /255, ImageNet mean/std -> ResNet18 trunk (one per camera, or shared) ->
 1x1 conv to hidden -> one token per feature-map cell + 2-D sine position + learned camera embedding;
 state (EE position, m) and cue (wrench N/Nm, or joint torque Nm) -> dataset mean/std -> ContactFusion ->
-proprio token; CVAE latent z (training: posterior over [CLS, state, actions]; inference: z = 0) -> latent token;
-encoder over [latent, proprio, visual tokens]; decoder with k learned queries, ALL decoder layers in sequence
-(the original ACT feeds only the first decoder layer's output to the head; not here); linear head ->
+proprio token; with ``motion_ticks`` > 0, the EE's displacement over those ticks (m) -> mean/std -> linear ->
+motion token; CVAE latent z (training: posterior over [CLS, state, actions]; inference: z = 0) -> latent token;
+encoder over [latent, proprio, (motion,) visual tokens]; decoder with k learned queries, ALL decoder layers in
+sequence (the original ACT feeds only the first decoder layer's output to the head; not here); linear head ->
 normalised actions (B, k, A), de-normalised by ``predict``.
 
 Loss: L1 over the chunk, averaged over the valid (non-padded) entries, + beta * KL(q(z|s,a) || N(0, I)) with
@@ -79,7 +80,9 @@ class FilicModel(nn.Module):
             cfg.state_dim, cfg.cue_dim if has_cue else None, d, cfg.fusion_heads, cfg.dropout, cfg.fusion_residual
         )
         self.latent_proj = nn.Linear(cfg.latent_dim, d)
-        self.extra_pos = nn.Embedding(2, d)  # latent token, proprio token
+        # the EE's recent displacement (``motion_ticks``): one more token; None keeps ACT's layout (and old weights)
+        self.motion_proj = nn.Linear(cfg.state_dim, d) if cfg.motion_ticks else None
+        self.extra_pos = nn.Embedding(3 if cfg.motion_ticks else 2, d)  # latent token, proprio token (, motion)
         self.encoder = Encoder(cfg.n_encoder_layers, d, cfg.n_heads, cfg.dim_feedforward, cfg.dropout)
         self.decoder = Decoder(cfg.n_decoder_layers, d, cfg.n_heads, cfg.dim_feedforward, cfg.dropout)
         self.query_embed = nn.Embedding(cfg.chunk_size, d)
@@ -95,6 +98,7 @@ class FilicModel(nn.Module):
         self.image_norm = ImageNormalizer()
         self.state_norm = Normalizer(cfg.state_dim)
         self.cue_norm = Normalizer(cfg.cue_dim) if has_cue else None
+        self.motion_norm = Normalizer(cfg.state_dim) if cfg.motion_ticks else None
         self.action_norm = Normalizer(cfg.action_dim)
         # filled here for the configured image size, so that forward passes only read it (a compiled graph guards
         # on this dict: filling it during the first call would force a recompilation on the second)
@@ -116,7 +120,7 @@ class FilicModel(nn.Module):
 
         The normalisers and the action head stay float32: an EE position of 0.3 m in bfloat16 would be off by
         about 1 mm. Returns self (eval mode)."""
-        keep = {"state_norm", "cue_norm", "action_norm", "action_head", "image_norm"}
+        keep = {"state_norm", "cue_norm", "motion_norm", "action_norm", "action_head", "image_norm"}
         for name, child in self.named_children():
             if name not in keep:
                 child.to(dtype)
@@ -204,7 +208,10 @@ class FilicModel(nn.Module):
         else:
             keys, values = tokens + pos, tokens
         proprio = self.fusion(state, cue, keys, values)
-        memory = torch.cat((self.latent_proj(z)[:, None], proprio[:, None], tokens), dim=1)
+        extra = [self.latent_proj(z)[:, None], proprio[:, None]]
+        if self.motion_proj is not None and self.motion_norm is not None:
+            extra.append(self.motion_proj(self.motion_norm(batch["motion"].float()).to(dt))[:, None])
+        memory = torch.cat((*extra, tokens), dim=1)
         memory_pos = torch.cat((self.extra_pos.weight[None], pos), dim=1)
         memory = self.encoder(memory, memory_pos)
         tgt = torch.zeros(b, self.config.chunk_size, self.config.hidden_dim, device=state.device, dtype=dt)

@@ -48,6 +48,7 @@ from filic.policy.modeling_filic import FilicModel, count_parameters
 
 log = logging.getLogger(__name__)
 LOSS_WINDOW = 20  # final_train_loss = mean of the last LOSS_WINDOW step losses
+MOTION_STD_MIN_M = 1e-4  # the motion normaliser's std floor (m)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -114,11 +115,14 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 def _set_stats(model: FilicModel, ds: LeRobotDataset, train_set: ChunkDataset) -> None:
     """Normalisation statistics of a new model: the dataset's (meta/stats.json) for state and cue; for the
-    actions the dataset's, or with ``relative_actions`` those of the offsets a_t+i - s_t over the training split."""
+    actions the dataset's, or with ``relative_actions`` those of the offsets a_t+i - s_t over the training split;
+    the motion's (``motion_ticks``) over the training split."""
     cfg = model.config
     stats = ds.stats
     if cfg.relative_actions:
         model.action_norm.set_stats(train_set.relative_action_stats(), cfg.std_min, None, "relative actions")
+    if model.motion_norm is not None:  # displacements of millimetres: a floor of 0.1 mm, not std_min
+        model.motion_norm.set_stats(train_set.motion_stats(), MOTION_STD_MIN_M, None, "motion")
     for key, norm, idx in (
         (cfg.state_key, model.state_norm, None),
         (None if cfg.relative_actions else cfg.action_key, model.action_norm, None),
