@@ -8,6 +8,8 @@ from pathlib import Path
 import pytest
 
 from filic.cli import main as cli_main
+from filic.errors import FilicError
+from filic.eval.table2 import _check_trained_with
 from filic.policy import checkpoint as ckpt
 from filic.policy.side_by_side import threads_per_job
 from filic.sim.tasks.peg_in_hole import BLOCK_TOP_M
@@ -53,6 +55,8 @@ def test_table2_rejects_zero_seeds(tmp_path: Path, capsys: pytest.CaptureFixture
     assert "--action-steps must be in 1..25" in capsys.readouterr().err
     assert cli_main(["experiment", "table2", "--out", str(tmp_path / "x"), "--train-jobs", "0"]) == 2
     assert "--train-jobs and --train-threads must be at least 1" in capsys.readouterr().err
+    assert cli_main(["experiment", "table2", "--out", str(tmp_path / "x"), "--set", "nope=1"]) == 2
+    assert "unknown policy config fields: nope" in capsys.readouterr().err
 
 
 def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
@@ -60,7 +64,7 @@ def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
     argv = ["experiment", "table2", "--out", str(out), "--demos", "3", "--trials", "1", "--steps", "2",
             "--workers", "1", "--no-ensemble-eval", "--dagger-episodes", "1", "--image-size", "32x48",
             "--action-steps", "3", "--train-jobs", "1", "--train-threads", "1", "--block-height-mm", "2",
-            "--expert-search", "spiral"]
+            "--expert-search", "spiral", "--set", "motion_ticks=2"]
     assert cli_main(argv) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["action_steps"] == 3
@@ -86,8 +90,14 @@ def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
     report = (out / "report.md").read_text()
     assert "After one DAgger round" in report and "gain over demonstrations only" in report
     assert "first 3 actions are executed open loop" in report
+    for name in ("pos", "pos_jt_dagger"):  # --set reaches every training, DAgger's too, and the report says so
+        assert ckpt.load_config(ckpt.resolve(out / "runs" / name)).motion_ticks == 2
+    assert "every training with `motion_ticks=2`" in report and m["policy_set"] == ["motion_ticks=2"]
     assert cli_main(argv) == 0  # everything reused
     assert len(json.loads((out / "metrics.json").read_text())["invocations"]) == 2
+    assert cli_main(argv[:-2]) == 2  # the same OUT without the --set it was trained with: refused, nothing reused
+    with pytest.raises(FilicError, match="was trained with motion_ticks=2, not 3"):
+        _check_trained_with(out / "runs" / "pos", ("motion_ticks=3",))
 
 
 def test_bar_chart_takes_no_successes(tmp_path: Path) -> None:

@@ -118,34 +118,54 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
 
 
 def ensure_run(dataset: Path, run: Path, variant: str, preset: str, steps: int | None, seed: int,
-               extra: list[str] | None = None) -> dict[str, Any]:
-    """Train one variant (or resume / reuse a finished run)."""
+               extra: list[str] | None = None, policy_set: tuple[str, ...] = ()) -> dict[str, Any]:
+    """Train one variant (or resume / reuse a finished run; ``policy_set``: ``--set`` items it must have)."""
     from filic.policy.train import main as train_main
 
+    _check_trained_with(run, policy_set)
     if _finished(run, steps):
         return _with_ema(run, json.loads((run / "metrics.json").read_text()))
-    train_main(_train_args(dataset, run, variant, preset, steps, seed) + (extra or []))
+    train_main(_train_args(dataset, run, variant, preset, steps, seed, policy_set) + (extra or []))
     return _with_ema(run, json.loads((run / "metrics.json").read_text()))
 
 
 def ensure_runs(dataset: Path, runs: Path, specs: list[tuple[str, str, int]], preset: str, steps: int | None,
-                jobs: int, threads: int | None) -> dict[str, dict[str, Any]]:
+                jobs: int, threads: int | None, policy_set: tuple[str, ...] = ()) -> dict[str, dict[str, Any]]:
     """Train (or resume / reuse) every (name, variant, seed) of ``specs`` into ``runs / name``.
 
     ``jobs`` > 1: the unfinished ones side by side, ``jobs`` processes of ``threads`` torch threads each
     (``filic.policy.side_by_side``); 1: one after another in this process (``threads``: None keeps torch's)."""
     if jobs <= 1:
         extra = [] if threads is None else ["--threads", str(threads)]
-        return {name: ensure_run(dataset, runs / name, v, preset, steps, seed, extra) for name, v, seed in specs}
+        return {name: ensure_run(dataset, runs / name, v, preset, steps, seed, extra, policy_set)
+                for name, v, seed in specs}
     from filic.policy.side_by_side import TrainJob, threads_per_job, train_side_by_side
 
+    for name, _, _ in specs:
+        _check_trained_with(runs / name, policy_set)
     total = steps if steps is not None else make_config(preset).steps
-    todo = [TrainJob(name, runs / name, tuple(_train_args(dataset, runs / name, v, preset, steps, seed)), total)
+    todo = [TrainJob(name, runs / name, tuple(_train_args(dataset, runs / name, v, preset, steps, seed, policy_set)),
+                     total)
             for name, v, seed in specs if not _finished(runs / name, steps)]
     if todo:
         train_side_by_side(todo, jobs, threads or threads_per_job(jobs))
     return {name: _with_ema(runs / name, json.loads((runs / name / "metrics.json").read_text()))
             for name, _, _ in specs}
+
+
+def _check_trained_with(run: Path, policy_set: tuple[str, ...]) -> None:
+    """FilicError when ``run`` has checkpoints whose config differs from a ``--set`` item (a finished run would
+    otherwise be reused as it is)."""
+    if not (run / "checkpoints").exists():
+        return
+    from filic.policy import checkpoint as ckpt
+    from filic.policy.train import parse_set
+
+    cfg = ckpt.load_config(ckpt.resolve(run))
+    for name, value in parse_set(list(policy_set)).items():
+        stored = getattr(cfg, name, None)
+        if stored != value:
+            raise FilicError(f"{run} was trained with {name}={stored!r}, not {value!r}: use another --out")
 
 
 def _finished(run: Path, steps: int | None) -> bool:
@@ -154,11 +174,15 @@ def _finished(run: Path, steps: int | None) -> bool:
     return path.exists() and (steps is None or json.loads(path.read_text()).get("steps") == steps)
 
 
-def _train_args(dataset: Path, run: Path, variant: str, preset: str, steps: int | None, seed: int) -> list[str]:
-    """``filic train`` arguments of one table2 training (``--resume`` where it has checkpoints)."""
+def _train_args(dataset: Path, run: Path, variant: str, preset: str, steps: int | None, seed: int,
+                policy_set: tuple[str, ...] = ()) -> list[str]:
+    """``filic train`` arguments of one table2 training (``--resume`` where it has checkpoints; ``policy_set``:
+    its ``--set FIELD=JSON`` items)."""
     args = ["--dataset", str(dataset), "--variant", variant, "--preset", preset, "--out", str(run), "--seed", str(seed)]
     if steps is not None:
         args += ["--steps", str(steps)]
+    for item in policy_set:
+        args += ["--set", item]
     if (run / "checkpoints").exists():
         args.append("--resume")
     return args
@@ -483,9 +507,11 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                command_noise_mm: float | None = None, friction_compensation: float | None = None,
                estimator: str | None = None, train_jobs: int | None = None,
                train_threads: int | None = None, block_height_mm: float | None = None,
-               contact_search_mm: float = 0.0, expert_search: str | None = None) -> dict[str, Any]:
+               contact_search_mm: float = 0.0, expert_search: str | None = None,
+               policy_set: tuple[str, ...] = ()) -> dict[str, Any]:
     t0 = time.perf_counter()
     previous = _previous_invocations(out / "metrics.json")
+    _check_policy_set(out, policy_set)
     stage_s: dict[str, float] = {}
 
     def timed(name: str, fn: Any, *args: Any) -> Any:
@@ -503,7 +529,8 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
         from filic.policy.side_by_side import threads_per_job
 
         train_threads = threads_per_job(jobs)
-    runs = timed("train", ensure_runs, data_root, out / "runs", specs, preset, steps, jobs, train_threads)
+    runs = timed("train", ensure_runs, data_root, out / "runs", specs, preset, steps, jobs, train_threads,
+                 policy_set)
     results, ensembled = {}, {}
     for v in VARIANTS:
         names = [v + seed_suffix(k) for k in range(seeds)]
@@ -536,7 +563,8 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                 rollout_success.append(record["dagger"]["policy_success_rate"])
                 runs[f"{name}_dagger"] = timed(f"train {name}_dagger", ensure_run, out / "dagger" / name,
                                                out / "runs" / f"{name}_dagger", v, preset, steps, seed + k,
-                                               [] if train_threads is None else ["--threads", str(train_threads)])
+                                               [] if train_threads is None else ["--threads", str(train_threads)],
+                                               policy_set)
                 evals.append(timed(f"eval {name}_dagger", ensure_eval, out / "runs" / f"{name}_dagger",
                                    out / "eval" / f"{name}_dagger", trials, workers, "chunk", action_steps))
             dagger["results"][v] = pool_evaluations(evals)
@@ -556,7 +584,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
               f"{seeds} training seed(s) per variant{' (trials pooled over the seeds)' if seeds > 1 else ''}; "
               f"in the trials {_execution_words(action_steps)}"
               f"{f', plus one DAgger round of {dagger_episodes} relabelled rollouts per training' if dagger else ''}; "
-              f"{_training_words(jobs, train_threads)}. "
+              f"{_training_words(jobs, train_threads)}{_policy_set_words(policy_set)}. "
               f"Wall time of this invocation: {seconds / 60:.1f} min (minutes per stage: {ran}; stages already "
               f"finished in OUT are reused).{history}")
     _bar_chart(out / "table2.png", results, f"Table II in simulation ({preset} preset, {trials} trials each)",
@@ -570,11 +598,18 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                                "paper": PAPER, "execution": "chunk", "action_steps": action_steps,
                                "with_temporal_ensembling": ensembled, "with_contact_search": searched,
                                "train_jobs": jobs,
-                               "train_threads": train_threads,
+                               "train_threads": train_threads, "policy_set": list(policy_set),
                                "dagger": dagger}
     write_metrics(out, metrics)
     write_json(out / "runs.json", runs)
     return metrics
+
+
+def _policy_set_words(policy_set: tuple[str, ...]) -> str:
+    """The report header's words for table2's ``--set`` items ("" without any)."""
+    if not policy_set:
+        return ""
+    return "; every training with " + ", ".join(f"`{x}`" for x in policy_set) + " (`filic train --set`)"
 
 
 def _training_words(jobs: int, threads: int | None) -> str:
@@ -622,6 +657,22 @@ def recording_note(collection: dict[str, Any]) -> str:
     if early_touch_cue(collection):
         note += "; scripted expert version 1 (its force-only touch cue fired in the air under DART)"
     return note
+
+
+def _check_policy_set(out: Path, policy_set: tuple[str, ...]) -> None:
+    """Keep the ``--set`` items of the first invocation on ``out`` (``policy_set.json``, written before anything
+    trains, so an interrupted one counts too); FilicError when a later one gives others."""
+    path = out / "policy_set.json"
+    if not path.exists():
+        write_json(path, {"policy_set": list(policy_set)})
+        return
+    try:
+        before = list(json.loads(path.read_text()).get("policy_set") or [])
+    except (OSError, json.JSONDecodeError, AttributeError) as exc:
+        raise FilicError(f"{path} is unreadable; remove it if OUT's runs were trained with this --set") from exc
+    if before != list(policy_set):
+        said = " ".join(f"--set {x}" for x in before) or "no --set"
+        raise FilicError(f"{out} was trained with {said}: give the same, or use another --out")
 
 
 def _previous_invocations(path: Path) -> list[dict[str, Any]]:
@@ -684,6 +735,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--contact-search-mm", type=float, default=0.0, metavar="MM",
                         help="beyond the paper: also evaluate every checkpoint with the contact search of this "
                              "amplitude (filic eval --contact-search-mm; e.g. 1.5), reported apart; default 0: not")
+    parser.add_argument("--set", action="append", default=[], metavar="FIELD=JSON",
+                        help="a policy config field for every training (filic train --set, repeatable), e.g. "
+                             "motion_ticks=5; named in the report; an OUT trained otherwise is refused")
     parser.add_argument("--no-ensemble-eval", action="store_true",
                         help="skip the second evaluation with ACT's temporal ensembling")
     args = parser.parse_args(argv)
@@ -701,13 +755,16 @@ def main(argv: list[str]) -> int:
         from filic.control.contact_search import ContactSearchConfig
 
         ContactSearchConfig.from_mm(args.contact_search_mm)
+    from filic.policy.train import parse_set
+
+    make_config(args.preset, **parse_set(args.set))  # unknown fields and bad values: one line, before anything
     image_size = args.image_size or ("240x320" if args.preset == "paper" else "96x128")
     out = prepare_out(args.out)
     m = run_table2(out, args.preset, args.demos, args.trials, args.steps, args.seed, args.workers,
                    Path(args.dataset) if args.dataset else None, image_size, not args.no_ensemble_eval,
                    args.seeds, args.dagger_episodes, args.action_steps, args.command_noise_mm,
                    args.friction_compensation, args.estimator, args.train_jobs, args.train_threads,
-                   args.block_height_mm, args.contact_search_mm, args.expert_search)
+                   args.block_height_mm, args.contact_search_mm, args.expert_search, tuple(args.set))
     after = ""
     if m["dagger"]:
         after = "; after DAgger " + ", ".join(f"{v} {100 * m['dagger']['results'][v]['success_rate']:.0f}%"

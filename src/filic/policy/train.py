@@ -101,7 +101,15 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
         except ValueError as exc:
             raise FilicError(f"--image-size must be HxW, got {args.image_size!r}") from exc
         out["image_size"] = (h, w)
-    for item in args.set:
+    out.update(parse_set(args.set))
+    return out
+
+
+def parse_set(items: list[str]) -> dict[str, Any]:
+    """``--set FIELD=JSON`` items -> {field: value} (a JSON list becomes a tuple; text that is no JSON stays
+    text); FilicError on an item without ``=``."""
+    out: dict[str, Any] = {}
+    for item in items:
         name, sep, raw = item.partition("=")
         if not sep:
             raise FilicError(f"--set expects FIELD=JSON, got {item!r}")
