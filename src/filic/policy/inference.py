@@ -153,8 +153,7 @@ class FilicPolicy:
         obs[cfg.state_key] = np.zeros(cfg.state_dim)
         if cfg.cue_key is not None:
             obs[cfg.cue_key] = np.zeros(max(cfg.cue_indices) + 1 if cfg.cue_indices else cfg.cue_dim)
-        dummy = self.inputs(obs)
-        self._states.clear()  # the very layout (strides included) that act() hands to the compiled graph
+        dummy = self.inputs(obs)  # the very layout (strides included) that act() hands to the compiled graph
         log.info("compiling the %s policy with torch.compile (tens of seconds, once per process)", cfg.preset)
         try:
             with _inductor_options(self._run.device):  # the only compilation: act() gets this layout (tested)
