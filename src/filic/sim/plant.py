@@ -295,8 +295,8 @@ class Plant:
         return np.concatenate([force, torque_tcp])
 
     def track_true_wrench(self, on: bool = True) -> None:
-        """Count every physics step's true wrench in the window of ``true_wrench_window`` (it costs about 20 us
-        a step in contact, nothing in free air); the window starts empty."""
+        """Count every physics step's true wrench in the window of ``true_wrench_window`` (measured: 10-14 us
+        more a step in contact, 17-21 us against 6-7 us; nothing in free air); the window starts empty."""
         self._tracking = on
         self.true_wrench_window()
 
