@@ -242,10 +242,11 @@ class Plant:
             mujoco.mj_step(self.model, self.data, nstep=n)
             return
         m, d = self.model, self.data
+        always = len(self._payload_ids) > 0 or bool(d.xfrc_applied.any())  # else only contacts load the robot
         for _ in range(n):
             mujoco.mj_step(m, d)
             self._window_steps += 1
-            if d.ncon == 0 and not len(self._payload_ids) and not d.xfrc_applied.any():
+            if not always and d.ncon == 0:
                 continue  # nothing touches the robot: a zero wrench
             force, torque = self._true_force_and_torque()
             self._window_sum[:3] += force
