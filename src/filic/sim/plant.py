@@ -250,7 +250,7 @@ class Plant:
                 continue  # nothing touches the robot: a zero wrench
             force, torque = self._true_force_and_torque()
             self._window_sum[:3] += force
-            self._window_sum[3:] += torque + _cross(d.subtree_com[self._root] - d.site_xpos[self.tcp_site], force)
+            self._window_sum[3:] += torque
             self._window_peak = max(self._window_peak, float(np.sqrt(force @ force)))
 
     def set_joint_state(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
@@ -274,14 +274,15 @@ class Plant:
         ).copy()
 
     def _true_force_and_torque(self) -> tuple[np.ndarray, np.ndarray]:
-        """The robot's force on its environment (N, world) and its torque (Nm) about the robot's centre of mass
-        (``subtree_com`` of its root), at the present physics step."""
+        """The robot's force on its environment (N, world) and its torque (Nm) about the TCP, at the present
+        physics step."""
         m, d = self.model, self.data
         mujoco.mj_rnePostConstraint(m, d)
         total = -d.cfrc_ext[self._robot_bodies].sum(axis=0)  # on the environment = minus on the robot
         if len(self._payload_ids):
             total = total + d.cfrc_int[self._payload_ids].sum(axis=0)
-        return total[3:], total[:3]
+        force, torque_c = total[3:], total[:3]  # the torque about the robot's centre of mass (subtree_com)
+        return force, torque_c + _cross(d.subtree_com[self._root] - d.site_xpos[self.tcp_site], force)
 
     def true_wrench(self) -> np.ndarray:
         """Ground-truth wrench (6,) the robot exerts on its environment at the TCP, world frame, at this physics
@@ -290,14 +291,12 @@ class Plant:
         Sums the contact (and applied) forces on the robot's bodies and the interaction forces of payloads,
         referred to the TCP point. Runs MuJoCo's post-constraint pass; call it at analysis rates only.
         """
-        force, torque_c = self._true_force_and_torque()
-        d = self.data
-        torque_tcp = torque_c + np.cross(d.subtree_com[self._root] - d.site_xpos[self.tcp_site], force)
+        force, torque_tcp = self._true_force_and_torque()
         return np.concatenate([force, torque_tcp])
 
     def track_true_wrench(self, on: bool = True) -> None:
-        """Count every physics step's true wrench in the window of ``true_wrench_window`` (measured: 10-14 us
-        more a step in contact, 17-21 us against 6-7 us; nothing in free air); the window starts empty."""
+        """Count every physics step's true wrench in the window of ``true_wrench_window`` (measured: 16-21 us a
+        step in contact against 6-7 us, 6.7-7.2 us in free air against 4.3-5.1 us); the window starts empty."""
         self._tracking = on
         self.true_wrench_window()
 
