@@ -57,6 +57,29 @@ def test_the_blind_search_spirals_around_where_it_touched_whatever_the_hole() ->
     assert (target[:2] - start) @ to_hole / np.linalg.norm(to_hole) > 0.002  # 10 ticks at 8 mm/s towards the hole
 
 
+def test_the_random_start_spiral_is_the_same_spiral_turned() -> None:
+    """``spiral_random``: each search starts its spiral in its own direction, drawn from the episode's generator;
+    the path is the fixed spiral turned by that angle about where it touched."""
+    angles = []
+    for seed in (5, 6):
+        task = _fake_task()
+        expert = ScriptedExpert(task, corrective=True, rng=np.random.default_rng(seed),
+                                config=ExpertConfig(search="spiral_random"))
+        tip = np.array([0.30, 0.0, 0.10])
+        while expert.phase != "search":
+            target = expert.act(tip, PRESS if tip[2] <= BLOCK_TOP_M + 0.0005 else np.zeros(6))
+            tip = np.array([*target[:2], max(target[2], BLOCK_TOP_M)])
+        centre = expert.target[:2].copy()
+        angle = expert._search_angle
+        turn = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+        for k in range(30):
+            offset = expert.act(tip, PRESS)[:2] - centre
+            np.testing.assert_allclose(offset, turn @ spiral_offset(k), atol=1e-12)
+        angles.append(angle)
+    assert abs(angles[0] - angles[1]) > 1e-3
+    assert all(0.0 <= a < 2 * np.pi for a in angles)
+
+
 def test_an_unknown_search_is_a_clear_error() -> None:
     with pytest.raises(FilicError, match="direct, spiral"):
         ScriptedExpert(_fake_task(), corrective=True, rng=np.random.default_rng(0), config=ExpertConfig(search="x"))

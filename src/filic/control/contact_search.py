@@ -54,13 +54,16 @@ class ContactSearchConfig:
         return cls(amplitude_m=amplitude_mm / 1000).validate()
 
 
-def spiral_offset(ticks: int, config: ContactSearchConfig = ContactSearchConfig()) -> np.ndarray:
+def spiral_offset(ticks: int, config: ContactSearchConfig = ContactSearchConfig(),
+                  start_angle: float = 0.0) -> np.ndarray:
     """The search's x/y offset (m, world) ``ticks`` outer ticks into it: an Archimedean spiral, one turn every
-    ``period_ticks``, the radius ``amplitude_m`` at the start, growing by as much a turn, up to ``max_factor``
-    times it. Shared by ``ContactSearch`` and the scripted expert's blind search (``ExpertConfig.search``)."""
+    ``period_ticks`` (counter-clockwise seen from above), the radius ``amplitude_m`` at the start, growing by as
+    much a turn, up to ``max_factor`` times it; its first offset points ``start_angle`` (rad) from world +x.
+    Shared by ``ContactSearch`` and the scripted expert's blind search (``ExpertConfig.search``)."""
     turns = ticks / config.period_ticks
     radius = config.amplitude_m * min(1.0 + turns, config.max_factor)
-    return radius * np.array([np.cos(2.0 * np.pi * turns), np.sin(2.0 * np.pi * turns)])
+    angle = 2.0 * np.pi * turns + start_angle
+    return radius * np.array([np.cos(angle), np.sin(angle)])
 
 
 class ContactSearch:

@@ -652,8 +652,10 @@ def recording_note(collection: dict[str, Any]) -> str:
     height = recorded_block_height(collection)
     if height:
         note += f"; the block raised or lowered within +-{1000 * height:g} mm per episode (beyond the paper)"
-    if recorded_expert_search(collection) == "spiral":
-        note += "; the expert's correction a blind spiral around where it touched (beyond the paper)"
+    search = recorded_expert_search(collection)
+    if search != "direct":
+        start = "a random start direction each search" if search == "spiral_random" else "starting towards +x"
+        note += f"; the expert's correction a blind spiral around where it touched, {start} (beyond the paper)"
     if early_touch_cue(collection):
         note += "; scripted expert version 1 (its force-only touch cue fired in the air under DART)"
     return note

@@ -408,7 +408,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--expert-search", choices=list(EXPERT_SEARCHES), default="direct",
                         help="how the scripted expert searches once the peg lands on the face: 'direct' slides "
                         "towards the hole it sees (the paper's correction), 'spiral' searches blind around where it "
-                        "touched, beyond the paper (scripted expert only)")
+                        "touched, its first step towards +x, 'spiral_random' the same from a random direction each "
+                        "search; both beyond the paper (scripted expert only)")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         raise FilicError("--episodes must be at least 1")

@@ -21,6 +21,8 @@ Strategy (the expert knows the true hole position, the way a person sees it, but
    spiral``, beyond the paper), it searches blind, as a person who cannot see which side of the hole the peg
    landed on: the same light press, and the target runs along the contact search's spiral
    (``filic.control.contact_search.spiral_offset``) around where it touched, until the peg drops into the mouth;
+   ``search="spiral_random"`` is that spiral with its first offset in a random direction at each search (a
+   fixed start sends every first step to world +x, so a policy can learn the direction by heart);
 5. inserts: re-centres on the hole axis and pushes down at 1.5 cm/s to 2 mm below the bottom (the bottom
    contact stops it); done when the success test holds.
 
@@ -49,8 +51,9 @@ OUTER_DT = 1.0 / 25.0
 # without the key): the touch cue trusted the force estimate alone; 2: only with the peg at the face.
 EXPERT_VERSION = 2
 # How the expert searches once the peg lands on the face: "direct" slides towards the hole it sees (the paper's
-# force-guided correction), "spiral" searches blind around its contact point. Kept in the record (``expert_search``).
-EXPERT_SEARCHES = ("direct", "spiral")
+# force-guided correction), "spiral" searches blind around its contact point, starting towards world +x, and
+# "spiral_random" the same from a random start direction at each search. Kept in the record (``expert_search``).
+EXPERT_SEARCHES = ("direct", "spiral", "spiral_random")
 
 
 @dataclass(frozen=True)
@@ -97,6 +100,7 @@ class ScriptedExpert:
         self._following = False
         self._search_centre = np.zeros(2)  # the blind search's centre: the target (m, world x/y) at the touch
         self._search_ticks = 0
+        self._search_angle = 0.0  # the blind spiral's start direction (rad from world +x)
 
     def follow(self, command: np.ndarray) -> None:
         """Go on from ``command`` (m, world), the target the robot actually executed, not the expert's own.
@@ -136,6 +140,8 @@ class ScriptedExpert:
         self.phase = "search"
         self._search_centre = self.target[:2].copy()
         self._search_ticks = 0
+        if self.cfg.search == "spiral_random":
+            self._search_angle = float(self.rng.uniform(0.0, 2.0 * np.pi))
 
     def _move_towards(self, goal: np.ndarray, speed: float) -> bool:
         """Advance the target towards ``goal`` at ``speed``; True once it is there."""
@@ -220,8 +226,8 @@ class ScriptedExpert:
                 self.contact_z -= 0.0005
             elif press > 8.0:
                 self.contact_z += 0.0003
-            if cfg.search == "spiral":  # blind: the hole's side unknown, spiral around where it touched
-                xy = self._search_centre + spiral_offset(self._search_ticks)
+            if cfg.search != "direct":  # blind: the hole's side unknown, spiral around where it touched
+                xy = self._search_centre + spiral_offset(self._search_ticks, start_angle=self._search_angle)
                 self._search_ticks += 1
             else:  # slide the peg (not the command) towards the hole; friction makes the command lead the tip
                 xy = self.target[:2] + self._direct_search_step(tip)
