@@ -21,11 +21,12 @@ def _fake_task() -> SimpleNamespace:
     return SimpleNamespace(hole_xy=HOLE.copy(), block_top=BLOCK_TOP_M, hole_bottom=np.array([*HOLE, HOLE_BOTTOM_M]))
 
 
-def _on_the_face(search: str, hole: np.ndarray = HOLE) -> tuple[ScriptedExpert, np.ndarray]:
+def _on_the_face(search: str, hole: np.ndarray = HOLE, seed: int = 5) -> tuple[ScriptedExpert, np.ndarray]:
     """A corrective expert driven (its arm tracking every target) until its peg lands on the face."""
     task = _fake_task()
     task.hole_xy = hole.copy()
-    expert = ScriptedExpert(task, corrective=True, rng=np.random.default_rng(5), config=ExpertConfig(search=search))
+    expert = ScriptedExpert(task, corrective=True, rng=np.random.default_rng(seed),
+                            config=ExpertConfig(search=search))
     tip = np.array([0.30, 0.0, 0.10])
     for _ in range(300):
         target = expert.act(tip, PRESS if tip[2] <= BLOCK_TOP_M + 0.0005 else np.zeros(6))
@@ -62,22 +63,15 @@ def test_the_random_start_spiral_is_the_same_spiral_turned() -> None:
     the path is the fixed spiral turned by that angle about where it touched."""
     angles = []
     for seed in (5, 6):
-        task = _fake_task()
-        expert = ScriptedExpert(task, corrective=True, rng=np.random.default_rng(seed),
-                                config=ExpertConfig(search="spiral_random"))
-        tip = np.array([0.30, 0.0, 0.10])
-        while expert.phase != "search":
-            target = expert.act(tip, PRESS if tip[2] <= BLOCK_TOP_M + 0.0005 else np.zeros(6))
-            tip = np.array([*target[:2], max(target[2], BLOCK_TOP_M)])
+        expert, tip = _on_the_face("spiral_random", seed=seed)
         centre = expert.target[:2].copy()
-        angle = expert._search_angle
+        offsets = [expert.act(tip, PRESS)[:2] - centre for _ in range(30)]
+        angle = float(np.arctan2(offsets[0][1], offsets[0][0]))  # the first offset's direction
         turn = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
-        for k in range(30):
-            offset = expert.act(tip, PRESS)[:2] - centre
+        for k, offset in enumerate(offsets):
             np.testing.assert_allclose(offset, turn @ spiral_offset(k), atol=1e-12)
         angles.append(angle)
-    assert abs(angles[0] - angles[1]) > 1e-3
-    assert all(0.0 <= a < 2 * np.pi for a in angles)
+    assert abs(angles[0] - angles[1]) > 0.1  # two episodes, two directions
 
 
 def test_an_unknown_search_is_a_clear_error() -> None:
