@@ -64,7 +64,7 @@ def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
     argv = ["experiment", "table2", "--out", str(out), "--demos", "3", "--trials", "1", "--steps", "2",
             "--workers", "1", "--no-ensemble-eval", "--dagger-episodes", "1", "--image-size", "32x48",
             "--action-steps", "3", "--train-jobs", "1", "--train-threads", "1", "--block-height-mm", "2",
-            "--expert-search", "spiral", "--set", "motion_ticks=2"]
+            "--expert-search", "spiral", "--decouple-compliance", "--set", "motion_ticks=2"]
     assert cli_main(argv) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["action_steps"] == 3
@@ -72,10 +72,13 @@ def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
     assert "trainings of this invocation one after another, with 1 torch thread" in (out / "report.md").read_text()
     assert "the block raised or lowered within +-2 mm per episode" in (out / "report.md").read_text()
     assert "the expert's correction a blind spiral around where it touched" in (out / "report.md").read_text()
+    assert "inner loop with compliance decoupling" in (out / "report.md").read_text()
     # the perturbed block goes from the recording into every checkpoint, and the trials draw it the same way
     for name in ("pos", "pos_ef_dagger"):
         assert ckpt.load_config(ckpt.resolve(out / "runs" / name)).extra["block_height_m"] == 0.002
-        top = json.loads((out / "eval" / name / "metrics.json").read_text())["per_trial"][0]["block_top_m"]
+        trials = json.loads((out / "eval" / name / "metrics.json").read_text())
+        assert trials["compliance_decoupling"] is True  # the recording's inner loop, in the trials too
+        top = trials["per_trial"][0]["block_top_m"]
         assert top != BLOCK_TOP_M and abs(top - BLOCK_TOP_M) <= 0.002
     for name in ("pos", "pos_ef_dagger"):  # the trials, before and after DAgger, execute 3 targets per pass
         assert json.loads((out / "eval" / name / "metrics.json").read_text())["action_steps"] == 3

@@ -132,3 +132,20 @@ def test_the_expert_search_is_recorded_and_kept_on_resume(tmp_path, capsys):
     assert LeRobotDataset.open(root).num_episodes == 2
     assert main(["collect", "--out", str(tmp_path / "y"), "--teleop", "keyboard", "--expert-search", "spiral"]) == 2
     assert "for the scripted expert only" in capsys.readouterr().err
+
+
+def test_compliance_decoupling_is_recorded_and_kept_on_resume(tmp_path, capsys):
+    """--decouple-compliance: kept in the record; a resume without it is refused, as teleop with it."""
+    from filic.data.collection import load_collection, recorded_compliance_decoupling
+
+    root = tmp_path / "cd"
+    args = ["collect", "--episodes", "2", "--workers", "1", "--image-size", "32x48", "--out", str(root)]
+    assert main([*args, "--decouple-compliance"]) == 0
+    record = load_collection(root)
+    assert recorded_compliance_decoupling(record) and record["expert_success_rate"] == 1.0
+    capsys.readouterr()
+    assert main([*args[:2], "3", *args[3:]]) == 2
+    assert "recorded with --decouple-compliance" in capsys.readouterr().err
+    assert LeRobotDataset.open(root).num_episodes == 2
+    assert main(["collect", "--out", str(tmp_path / "y"), "--teleop", "keyboard", "--decouple-compliance"]) == 2
+    assert "for the scripted expert only" in capsys.readouterr().err

@@ -7,7 +7,11 @@ feed-forward (gravity + Coriolis). The motor computes the law itself at 2 kHz fr
 (q_des = q_hat, v_des = v_hat, kp = K, kd = B, tau_ff = tau_hat), so the host only builds the command.
 
 ``cartesian_stiffness`` gives the TCP stiffness the joint springs produce, K_x = (J K^-1 J^T)^-1 (6 x 6,
-world frame at the TCP, N/m, N/rad and mixed terms): what a contact at the TCP feels.
+world frame at the TCP, N/m, N/rad and mixed terms): what a contact at the TCP feels. Diagonal joint springs
+couple the TCP's axes: over the peg-in-hole block the AIRBOT Play's tip moves 0.54 mm along +x for each newton
+it is pushed up, so a 4.4 N press leaves it 1.7 mm off its target sideways, against a hole clearance of 0.5 mm.
+``decoupled_stiffness`` is the nearest joint stiffness matrix whose force-to-translation compliance is diagonal
+(``LoopConfig(compliance_decoupling=True)``: its diagonal is the motors' kp, the cross terms go into tau_ff).
 """
 
 from __future__ import annotations
@@ -63,12 +67,13 @@ class ImpedanceLaw:
         self._zero = np.zeros(len(gains.kp))
 
     def command(self, q_hat: np.ndarray, tau_hat: np.ndarray, v_hat: np.ndarray | None = None,
-                t: float = 0.0) -> MitCommand:
-        """MIT command: q_des = q_hat (rad), v_des = v_hat (rad/s, default 0), kp = K, kd = B, tau_ff = tau_hat."""
+                t: float = 0.0, kp: np.ndarray | None = None) -> MitCommand:
+        """MIT command: q_des = q_hat (rad), v_des = v_hat (rad/s, default 0), kp = K (or ``kp``, Nm/rad), kd = B,
+        tau_ff = tau_hat."""
         return MitCommand(
             q_des=np.array(q_hat, dtype=float),
             v_des=self._zero.copy() if v_hat is None else np.array(v_hat, dtype=float),
-            kp=self.gains.kp,  # read-only, shared
+            kp=self.gains.kp if kp is None else kp,  # the gains' array: read-only, shared
             kd=self.gains.kd,
             tau_ff=np.array(tau_hat, dtype=float),
             t=t,
@@ -91,3 +96,22 @@ def cartesian_stiffness(jacobian: np.ndarray, kp: np.ndarray) -> np.ndarray:
         raise FilicError("Cartesian stiffness needs a positive stiffness on every joint")
     compliance = (jacobian / kp) @ jacobian.T
     return np.linalg.inv(compliance)
+
+
+def decoupled_stiffness(jacobian: np.ndarray, kp: np.ndarray) -> np.ndarray:
+    """Joint stiffness matrix K_q (n x n, Nm/rad, symmetric positive definite) whose TCP force-to-translation
+    compliance J_v K_q^-1 J_v^T is the diagonal of the joint springs' C = J_v K^-1 J_v^T (3 x 3, m/N).
+
+    A pure force along world x, y or z at the TCP then moves the tip along that axis only, as far as the diagonal
+    springs K (n,) would. K_q^-1 = K^-1 + K^-1 J_v^T C^-1 (diag C - C) C^-1 J_v K^-1 changes the joint compliance
+    only within the three directions that move the tip (K-weighted), and stays positive definite because diag C
+    is. ``jacobian``: the TCP Jacobian (6, n; linear rows first, world). Needs every K > 0 and J_v of rank 3.
+    """
+    kp = np.asarray(kp, dtype=float)
+    if np.any(kp <= 0):
+        raise FilicError("decoupled stiffness needs a positive stiffness on every joint")
+    weighted = np.asarray(jacobian, dtype=float)[:3] / kp  # J_v K^-1 (3, n)
+    compliance = weighted @ jacobian[:3].T
+    inverse = np.linalg.inv(compliance)
+    change = inverse @ (np.diag(np.diag(compliance)) - compliance) @ inverse
+    return np.linalg.inv(np.diag(1.0 / kp) + weighted.T @ change @ weighted)

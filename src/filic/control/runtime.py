@@ -34,7 +34,7 @@ import numpy as np
 from filic.control.feedforward import FeedForward
 from filic.control.friction_compensation import FrictionCompensation
 from filic.control.ik import IKConfig, IKResult, IKSolver, JointInterpolator, mat_to_quat
-from filic.control.impedance import ImpedanceLaw
+from filic.control.impedance import ImpedanceLaw, decoupled_stiffness
 from filic.control.safety import SafetyConfig, SafetyMonitor, StaleReading
 from filic.control.targets import CartesianTarget, TargetSource, as_target
 from filic.control.tuning import resolve_gains
@@ -89,6 +89,11 @@ class LoopConfig:
     # the estimator shrinks residuals by the friction's static band (filic.estimation.estimators; needs
     # ``calibration``): a free arm at rest reads no force, a contact at rest loses up to F_c per joint
     estimator_stiction: bool = False
+    # the joint stiffness matrix whose TCP force-to-translation compliance is diagonal (filic.control.impedance.
+    # decoupled_stiffness), from the twin's Jacobian at the host rate: a press along z no longer pushes the tip
+    # sideways. Its diagonal is the motors' kp (2 kHz), the cross terms K_off (q_hat - q) go into tau_ff (250 Hz;
+    # a hold on bad readings re-sends the last command, its cross terms as they were)
+    compliance_decoupling: bool = False
 
     def validate(self) -> LoopConfig:
         for name in ("outer_hz", "host_hz", "motor_hz"):
@@ -179,6 +184,7 @@ class ControlLoop:
         self.gains, self.velocity_feedforward = resolve_gains(
             robot_config, cfg.gains, cfg.kp_nm_per_rad, cfg.kd_nm_s_per_rad, cfg.velocity_feedforward)
         self.law = ImpedanceLaw(self.gains)
+        self._kp_max = robot_config.motors.kp_max if robot_config.motors is not None else math.inf
         self.estimator = make_estimator(cfg.estimator, self.twin, rate_hz=cfg.host_hz)
         if cfg.calibration is not None:
             if np.shape(cfg.calibration.torque_scale) != (n,):
@@ -480,7 +486,13 @@ class ControlLoop:
                 v_hat = self._interp.rate_rad_per_tick * self.cfg.host_hz
         if self.friction_ff is not None:
             tau_hat = tau_hat + self.friction_ff.torque(q_set, q)
-        checked = safety.finalize_command(self.law.command(q_set, tau_hat, v_hat, t), q, v, t)
+        kp = None
+        if self.cfg.compliance_decoupling:  # the twin is synced to q: its Jacobian is this reading's
+            stiffness = decoupled_stiffness(self.twin.jacobian(), self.gains.kp)
+            kp = np.minimum(np.diag(stiffness), self._kp_max)  # the motors' springs, within their range
+            stiffness[np.diag_indices(self.n)] -= kp
+            tau_hat = tau_hat + stiffness @ (q_set - q)  # the cross terms (and any excess) at the host rate
+        checked = safety.finalize_command(self.law.command(q_set, tau_hat, v_hat, t, kp), q, v, t)
         if checked is None:
             self._hold_last_command("command_not_finite")
             return

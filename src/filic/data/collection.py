@@ -69,6 +69,13 @@ def recorded_block_height(record: dict[str, Any]) -> float:
     return float(record.get("block_height_m", 0.0))
 
 
+def recorded_compliance_decoupling(record: dict[str, Any]) -> bool:
+    """Whether the inner loop of a recording, or of a policy config's ``extra`` copied from one, cancelled the joint
+    springs' cross-axis press deflection (``filic.control.decoupling``); False (the paper's law) for those from
+    before the setting."""
+    return bool(record.get("compliance_decoupling", False))
+
+
 def recorded_expert_search(record: dict[str, Any]) -> str:
     """How a recording's scripted expert searched on the face (``filic.teleop.expert.EXPERT_SEARCHES``); records
     from before the setting searched "direct"."""
@@ -103,10 +110,10 @@ def check_protocol_flags(command_noise_mm: float | None, friction_compensation: 
 def check_protocol(root: Path, record: dict[str, Any], command_noise_m: float | None,
                    friction_compensation: float | None, estimator: str | None = None,
                    expert_version: int | None = None, block_height_m: float | None = None,
-                   expert_search: str | None = None) -> None:
+                   expert_search: str | None = None, compliance_decoupling: bool | None = None) -> None:
     """FilicError when the recording ``record`` describes (one with attempts) was made with another DART command
     noise (m), inner-loop friction feed-forward, wrench estimator, scripted-expert version, block height
-    perturbation (m) or expert search than given; None does not check that setting."""
+    perturbation (m), expert search or compliance decoupling than given; None does not check that setting."""
     if not record.get("attempts"):
         return
     had_noise = float(record.get("command_noise_m") or 0.0)
@@ -132,6 +139,10 @@ def check_protocol(root: Path, record: dict[str, Any], command_noise_m: float | 
     had_search = recorded_expert_search(record)
     if expert_search is not None and had_search != expert_search:
         raise FilicError(f"{root} was recorded with --expert-search {had_search}, not {expert_search}: "
+                         "pass the same to resume or reuse it, or use another folder")
+    had_decoupling = recorded_compliance_decoupling(record)
+    if compliance_decoupling is not None and had_decoupling != compliance_decoupling:
+        raise FilicError(f"{root} was recorded {'with' if had_decoupling else 'without'} --decouple-compliance: "
                          "pass the same to resume or reuse it, or use another folder")
 
 

@@ -35,6 +35,7 @@ from filic.control.contact_search import ContactSearch, ContactSearchConfig
 from filic.data.collection import (
     camera_supersample_of,
     recorded_block_height,
+    recorded_compliance_decoupling,
     recorded_estimator,
     recorded_friction_compensation,
     wrist_fovy_of,
@@ -115,7 +116,8 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
         task = PegInHoleConfig(perturb_height_m=recorded_block_height(policy.config.extra))  # as trained
         env = PegInHoleEnv(EnvConfig(profile=profile, estimator=method, image_hw=(int(height), int(width)),
                                      camera_supersample=supersample, wrist_fovy_deg=wrist_fovy_of(policy.config.extra),
-                                     friction_compensation=compensation, task=task))
+                                     friction_compensation=compensation, task=task,
+                                     compliance_decoupling=recorded_compliance_decoupling(policy.config.extra)))
         first, _ = env.reset(seed=0)
         policy.check_features({k: {"shape": list(np.shape(v))} for k, v in first.items()},
                               what="the peg-in-hole environment")
@@ -311,6 +313,7 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         "friction_compensation": friction_compensation,
         "estimator": estimator,
         "block_height_m": recorded_block_height(loaded.config.extra),  # the task's, as trained
+        "compliance_decoupling": recorded_compliance_decoupling(loaded.config.extra),  # the loop's, as trained
         "workers": workers,
         "execution": execution,
         "action_steps": action_steps,

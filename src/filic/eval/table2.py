@@ -36,6 +36,7 @@ from filic.data.collection import (
     early_touch_cue,
     load_collection,
     recorded_block_height,
+    recorded_compliance_decoupling,
     recorded_estimator,
     recorded_expert_search,
     recorded_friction_compensation,
@@ -79,13 +80,15 @@ def default_train_jobs(trainings: int) -> int:
 def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_size: str,
                    command_noise_mm: float | None = None, friction_compensation: float | None = None,
                    estimator: str | None = None, block_height_mm: float | None = None,
-                   expert_search: str | None = None) -> dict[str, Any]:
+                   expert_search: str | None = None,
+                   compliance_decoupling: bool | None = None) -> dict[str, Any]:
     """Collect (or resume collecting) ``episodes`` expert demonstrations into ``root``.
 
-    ``command_noise_mm`` (DART), ``friction_compensation``, ``estimator`` and ``expert_search`` are ``filic
-    collect``'s recording protocol, and ``block_height_mm`` its task (``filic collect --block-height-mm``); None
-    takes a recording as it was made and records a new one with ``DEFAULT_COMMAND_NOISE_MM``,
-    ``DEFAULT_FRICTION_COMPENSATION``, ``DEFAULT_ESTIMATOR``, the fixed block and the direct search. A recording
+    ``command_noise_mm`` (DART), ``friction_compensation``, ``estimator``, ``expert_search`` and
+    ``compliance_decoupling`` are ``filic collect``'s recording protocol, and ``block_height_mm`` its task
+    (``filic collect --block-height-mm``); None takes a recording as it was made and records a new one with
+    ``DEFAULT_COMMAND_NOISE_MM``, ``DEFAULT_FRICTION_COMPENSATION``, ``DEFAULT_ESTIMATOR``, the fixed block, the
+    direct search and the paper's joint springs. A recording
     made with other settings than those given is a FilicError, never silently reused or extended. A dataset FILIC
     did not record (episodes, no FILIC record) is used as it is: never appended to."""
     from filic.teleop.collect import main as collect_main
@@ -99,13 +102,14 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
     record = load_collection(root)
     check_protocol(root, record, None if command_noise_mm is None else command_noise_mm / 1000, friction_compensation,
                    estimator, block_height_m=None if block_height_mm is None else block_height_mm / 1000,
-                   expert_search=expert_search)
+                   expert_search=expert_search, compliance_decoupling=compliance_decoupling)
     if record.get("attempts"):  # a resumed recording goes on as it was made
         command_noise_mm = 1000 * float(record.get("command_noise_m") or 0.0)
         friction_compensation = recorded_friction_compensation(record)
         estimator = recorded_estimator(record)
         block_height_mm = 1000 * recorded_block_height(record)
         expert_search = recorded_expert_search(record)
+        compliance_decoupling = recorded_compliance_decoupling(record)
     noise = DEFAULT_COMMAND_NOISE_MM if command_noise_mm is None else command_noise_mm
     compensation = DEFAULT_FRICTION_COMPENSATION if friction_compensation is None else friction_compensation
     if record.get("episodes", 0) >= episodes:
@@ -113,7 +117,8 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
     collect_main(["--episodes", str(episodes), "--out", str(root), "--seed", str(seed), "--workers", str(workers),
                   "--image-size", image_size, "--command-noise-mm", f"{noise:g}",
                   "--friction-compensation", f"{compensation:g}", "--estimator", estimator or DEFAULT_ESTIMATOR,
-                  "--block-height-mm", f"{block_height_mm or 0.0:g}", "--expert-search", expert_search or "direct"])
+                  "--block-height-mm", f"{block_height_mm or 0.0:g}", "--expert-search", expert_search or "direct"]
+                 + (["--decouple-compliance"] if compliance_decoupling else []))
     return load_collection(root)
 
 
@@ -508,7 +513,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                estimator: str | None = None, train_jobs: int | None = None,
                train_threads: int | None = None, block_height_mm: float | None = None,
                contact_search_mm: float = 0.0, expert_search: str | None = None,
-               policy_set: tuple[str, ...] = ()) -> dict[str, Any]:
+               policy_set: tuple[str, ...] = (), compliance_decoupling: bool | None = None) -> dict[str, Any]:
     t0 = time.perf_counter()
     previous = _previous_invocations(out / "metrics.json")
     _check_policy_set(out, policy_set)
@@ -522,7 +527,8 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
 
     data_root = dataset if dataset is not None else out / "dataset"
     collection = timed("collect", ensure_dataset, data_root, demos, seed, workers, image_size,
-                       command_noise_mm, friction_compensation, estimator, block_height_mm, expert_search)
+                       command_noise_mm, friction_compensation, estimator, block_height_mm, expert_search,
+                       compliance_decoupling)
     specs = [(v + seed_suffix(k), v, seed + k) for k in range(seeds) for v in VARIANTS]
     jobs = default_train_jobs(len(specs)) if train_jobs is None else min(train_jobs, len(specs))
     if jobs > 1 and train_threads is None:
@@ -656,6 +662,8 @@ def recording_note(collection: dict[str, Any]) -> str:
     if search != "direct":
         start = "a random start direction each search" if search == "spiral_random" else "starting towards +x"
         note += f"; the expert's correction a blind spiral around where it touched, {start} (beyond the paper)"
+    if recorded_compliance_decoupling(collection):
+        note += "; inner loop with compliance decoupling: a press does not push the tip sideways (beyond the paper)"
     if early_touch_cue(collection):
         note += "; scripted expert version 1 (its force-only touch cue fired in the air under DART)"
     return note
@@ -728,6 +736,10 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--expert-search", default=None, choices=list(EXPERT_SEARCHES),
                         help="how the demonstrations' expert searches on the face (filic collect --expert-search; "
                              "default: a given or finished recording's own, 'direct' for a new one)")
+    parser.add_argument("--decouple-compliance", action="store_true", default=None,
+                        help="record with the inner loop's compliance decoupling (filic collect "
+                             "--decouple-compliance; the policies run with the recording's; default: a given or "
+                             "finished recording's own, off for a new one)")
     parser.add_argument("--train-jobs", type=int, default=None, metavar="J",
                         help="trainings run side by side, one process each (default: "
                              f"{DEFAULT_CPU_TRAIN_JOBS} without CUDA, 1 with it)")
@@ -766,7 +778,8 @@ def main(argv: list[str]) -> int:
                    Path(args.dataset) if args.dataset else None, image_size, not args.no_ensemble_eval,
                    args.seeds, args.dagger_episodes, args.action_steps, args.command_noise_mm,
                    args.friction_compensation, args.estimator, args.train_jobs, args.train_threads,
-                   args.block_height_mm, args.contact_search_mm, args.expert_search, tuple(args.set))
+                   args.block_height_mm, args.contact_search_mm, args.expert_search, tuple(args.set),
+                   args.decouple_compliance)
     after = ""
     if m["dagger"]:
         after = "; after DAgger " + ", ".join(f"{v} {100 * m['dagger']['results'][v]['success_rate']:.0f}%"

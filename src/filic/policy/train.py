@@ -31,6 +31,7 @@ from filic.data.collection import (
     collection_path,
     load_collection,
     recorded_block_height,
+    recorded_compliance_decoupling,
     recorded_estimator,
     recorded_friction_compensation,
     wrist_fovy_of,
@@ -288,6 +289,8 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
                 extra["friction_compensation"] = recorded_friction_compensation(record)
             if recorded_block_height(record):
                 extra["block_height_m"] = recorded_block_height(record)
+            if recorded_compliance_decoupling(record):
+                extra["compliance_decoupling"] = True
             cfg = dataclasses.replace(cfg, extra={**cfg.extra, **extra})
         seed = args.seed
         torch.manual_seed(seed)

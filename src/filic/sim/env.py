@@ -46,6 +46,7 @@ class EnvConfig:
     friction_compensation: float = 0.0  # inner-loop Coulomb feed-forward, fraction of the identified level
     wrist_fovy_deg: float | None = None  # the wrist camera's vertical field of view (deg); None: the robot file's
     estimator_stiction: bool = False  # the estimator's static friction band (filic.estimation.estimators)
+    compliance_decoupling: bool = False  # the inner loop cancels the springs' cross-axis press deflection
     task: PegInHoleConfig = field(default_factory=PegInHoleConfig)
 
 
@@ -109,7 +110,8 @@ class PegInHoleEnv(gym.Env):
         self.loop = ControlLoop(self.robot, self.plant,
                                 LoopConfig(estimator=self.cfg.estimator, calibration=self.calibration,
                                            friction_compensation=self.cfg.friction_compensation,
-                                           estimator_stiction=self.cfg.estimator_stiction))
+                                           estimator_stiction=self.cfg.estimator_stiction,
+                                           compliance_decoupling=self.cfg.compliance_decoupling))
         obs = self.loop.start()
         self.steps = 0
         return self._observe(obs), {"hole_xy": hole, "block_top_m": self.task.block_top, "success": False}

@@ -83,6 +83,7 @@ class CollectJob:
     friction_compensation: float = 0.0
     block_height_m: float = 0.0
     expert_search: str = "direct"
+    compliance_decoupling: bool = False
 
 
 _ENV: Any = None
@@ -95,6 +96,7 @@ def _worker_env(job: CollectJob) -> Any:
 
     cfg = EnvConfig(profile=job.profile, estimator=job.estimator, image_hw=job.image_hw,
                     friction_compensation=job.friction_compensation,
+                    compliance_decoupling=job.compliance_decoupling,
                     task=PegInHoleConfig(perturb_height_m=job.block_height_m))
     if _ENV is None or _ENV.cfg != cfg:
         _ENV = PegInHoleEnv(cfg)
@@ -215,7 +217,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
                      profile: str, estimator: str, max_attempt_factor: float = 1.5,
                      video: str | None = None, command_noise_m: float = 0.0,
                      friction_compensation: float = 0.0, block_height_m: float = 0.0,
-                     expert_search: str = "direct") -> dict[str, Any]:
+                     expert_search: str = "direct", compliance_decoupling: bool = False) -> dict[str, Any]:
     """Record ``episodes`` successful expert demonstrations into ``root`` (resuming if it exists).
 
     ``command_noise_m`` > 0: DART (Laskey et al. 2017). The robot executes the expert's command plus Gaussian
@@ -225,7 +227,8 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     kept in the record so that training and evaluation run the loop the same way. ``block_height_m`` > 0: the
     block is raised or lowered uniformly within +- this (m) each episode (``PegInHoleConfig.perturb_height_m``),
     kept in the record so that evaluation draws its trials the same way. ``expert_search``: how the expert searches
-    on the face (``filic.teleop.expert.EXPERT_SEARCHES``), kept in the record."""
+    on the face (``filic.teleop.expert.EXPERT_SEARCHES``), kept in the record. ``compliance_decoupling``: the inner
+    loop cancels the springs' cross-axis press deflection (``filic.control.decoupling``), kept in the record."""
     from filic.sim.env import EnvConfig, wrist_fovy_of_robot
     from filic.teleop.expert import EXPERT_VERSION
 
@@ -237,7 +240,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     record["attempts"] = [a for a in record["attempts"] if a["saved"] is False or a["episode"] < writer.num_episodes]
     previous_seconds = float(record.get("seconds") or 0.0)
     check_protocol(root, record, command_noise_m, friction_compensation, estimator, EXPERT_VERSION, block_height_m,
-                   expert_search)
+                   expert_search, compliance_decoupling)
     record.update(task="peg_in_hole", seed=seed, profile=profile, estimator=estimator, image_hw=list(image_hw),
                   camera_supersample=supersample, wrist_fovy_deg=fovy, video=writer.video_quality,
                   command_noise_m=command_noise_m, friction_compensation=friction_compensation,
@@ -246,6 +249,8 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
         record["block_height_m"] = block_height_m
     if expert_search != "direct":  # absent: the direct search (records from before the setting read the same)
         record["expert_search"] = expert_search
+    if compliance_decoupling:  # absent: the paper's joint springs (records from before the setting read the same)
+        record["compliance_decoupling"] = True
     next_attempt = 1 + max((a["attempt"] for a in record["attempts"]), default=-1)
     max_attempts = int(np.ceil(episodes * max_attempt_factor)) + 3
     remaining = episodes - writer.num_episodes
@@ -253,7 +258,8 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
         writer.finalize()
         return record
     jobs = [CollectJob(a, seed + a, corrective_attempt(a), image_hw, profile, estimator, command_noise_m,
-                       friction_compensation, block_height_m, expert_search) for a in range(next_attempt, max_attempts)]
+                       friction_compensation, block_height_m, expert_search, compliance_decoupling)
+            for a in range(next_attempt, max_attempts)]
     bar = progress(range(remaining), desc="collect", total=remaining)
     bar_iter = iter(bar)
     try:
@@ -410,12 +416,19 @@ def main(argv: list[str]) -> int:
                         "towards the hole it sees (the paper's correction), 'spiral' searches blind around where it "
                         "touched, its first step towards +x, 'spiral_random' the same from a random direction each "
                         "search; both beyond the paper (scripted expert only)")
+    parser.add_argument("--decouple-compliance", action="store_true",
+                        help="the inner loop moves its set-point against the joint springs' cross-axis deflection "
+                        "under the estimated contact force, so that a press does not push the tip sideways (beyond "
+                        "the paper; filic.control.decoupling); training and evaluation then run the loop the same "
+                        "way (scripted expert only)")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         raise FilicError("--episodes must be at least 1")
     check_protocol_flags(args.command_noise_mm, args.friction_compensation, args.block_height_mm)
-    if (args.command_noise_mm or args.block_height_mm or args.expert_search != "direct") and args.teleop:
-        raise FilicError("--command-noise-mm, --block-height-mm and --expert-search are for the scripted expert only")
+    if (args.command_noise_mm or args.block_height_mm or args.expert_search != "direct"
+            or args.decouple_compliance) and args.teleop:
+        raise FilicError("--command-noise-mm, --block-height-mm, --expert-search and --decouple-compliance are for "
+                         "the scripted expert only")
     if args.workers < 1:
         raise FilicError("--workers must be at least 1")
     from filic.estimation.estimators import METHODS
@@ -434,7 +447,8 @@ def main(argv: list[str]) -> int:
         record = collect_scripted(root, args.episodes, args.seed, args.workers, image_hw, args.profile,
                                   args.estimator, video=args.video, command_noise_m=args.command_noise_mm / 1000,
                                   friction_compensation=args.friction_compensation,
-                                  block_height_m=args.block_height_mm / 1000, expert_search=args.expert_search)
+                                  block_height_m=args.block_height_mm / 1000, expert_search=args.expert_search,
+                                  compliance_decoupling=args.decouple_compliance)
     size_mb = sum(p.stat().st_size for p in root.rglob("*") if p.is_file() and ".cache" not in p.parts) / 1e6
     record["dataset_size_mb"] = size_mb
     write_json(collection_path(root), record)
