@@ -6,10 +6,12 @@
 2. Contact: the tool (TCP at the peg tip) is lowered onto the desk (z = 0) and commanded 1 cm into it.
    The steady true contact force is compared with what the joint springs predict: K_x = (J K^-1 J^T)^-1 at
    the contact pose, times the 6-D displacement from the contact pose to the set-point pose (``predicted``),
-   and K_x,zz x 1 cm (``predicted_apriori``). Overshoot = peak |f_z| over the press minus the steady |f_z|;
-   chatter = the standard deviation of f_z over the steady window. The first touch is reported apart: the
-   impact peak (first 50 ms) and the bounces (contact lost and regained) until the flat peg face, touching
-   at a fraction of a degree of tilt, settles on the desk.
+   and K_x,zz x 1 cm (``predicted_apriori``); with ``--decouple-compliance`` K_x is the decoupled stiffness
+   matrix's (``filic.control.impedance.decoupled_stiffness``). ``sideways``: how far the steady tip rests from
+   the commanded x, y (mm): the joint springs' cross-axis compliance, less the desk's friction. Overshoot =
+   peak |f_z| over the press minus the steady |f_z|; chatter = the standard deviation of f_z over the steady
+   window. The first touch is reported apart: the impact peak (first 50 ms) and the bounces (contact lost and
+   regained) until the flat peg face, touching at a fraction of a degree of tilt, settles on the desk.
 3. Host tick: the 250 Hz host work alone (read, screen, estimate, feed-forward, interpolate, limit, send),
    median and p99 (us). Outer planning (IK at 25 Hz) is timed separately.
 4. Real-time factor: simulated / wall time of the closed loop (plant physics, IK, host work, observations;
@@ -34,7 +36,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from filic.control.impedance import cartesian_stiffness
+from filic.control.impedance import cartesian_stiffness, decoupled_stiffness
 from filic.control.runtime import ControlLoop, LoopConfig
 from filic.control.targets import ScriptedTrajectory, line_path
 from filic.control.tuning import resolve_gains
@@ -141,7 +143,12 @@ def contact(robot: RobotConfig, profile: str, config: LoopConfig, seed: int = 0,
     # joint-stiffness prediction at the steady contact pose
     q = plant.q_true
     loop.twin.sync(q, np.zeros(loop.n))
-    k_x = cartesian_stiffness(loop.twin.jacobian(), loop.gains.kp)
+    jac = loop.twin.jacobian()
+    if config.compliance_decoupling:
+        k_x = np.linalg.inv(jac @ np.linalg.solve(decoupled_stiffness(jac, loop.gains.kp), jac.T))
+    else:
+        k_x = cartesian_stiffness(jac, loop.gains.kp)
+    tip, _ = plant.tcp_pose()
     delta = _pose_delta(loop, q, loop.q_set)
     predicted = float(-(k_x @ delta)[2])
     apriori = float(k_x[2, 2] * depth_m)
@@ -160,6 +167,7 @@ def contact(robot: RobotConfig, profile: str, config: LoopConfig, seed: int = 0,
         "predicted_n": predicted,
         "predicted_apriori_n": apriori,
         "estimated_n": float(-f_est[steady].mean()),
+        "sideways_mm": float(1000 * np.linalg.norm(tip[:2] - press[:2])),
         "stiffness_zz_n_per_m": float(k_x[2, 2]),
         "error_vs_predicted": float(abs(force - predicted) / abs(predicted)) if predicted else float("nan"),
         "t": t, "fz_true": f_true, "fz_est": f_est,
@@ -281,6 +289,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--friction-compensation", type=float, default=0.0, metavar="C",
                         help="Coulomb-friction feed-forward, fraction 0..1 of the level a calibration on the plant "
                         "identifies (filic.control.friction_compensation); 0: the paper's law")
+    parser.add_argument("--decouple-compliance", action="store_true",
+                        help="the joint stiffness matrix with no cross terms between the TCP's forces "
+                        "(filic.control.impedance.decoupled_stiffness); default: the paper's diagonal springs")
     args = parser.parse_args(argv)
     robot = RobotConfig.load(args.robot)
     calibration = None
@@ -289,7 +300,8 @@ def main(argv: list[str]) -> int:
 
         calibration = calibrate_plant(robot, args.profile, seed=args.seed)
     config = LoopConfig(gains=args.gains, calibration=calibration,
-                        friction_compensation=args.friction_compensation).validate()
+                        friction_compensation=args.friction_compensation,
+                        compliance_decoupling=args.decouple_compliance).validate()
     out = prepare_out(args.out)
     steps = ["tracking", "tracking (robot gains)", "contact", "real-time factor", "wall clock", "deadband"]
     results: dict[str, dict[str, Any]] = {}
@@ -332,6 +344,7 @@ def main(argv: list[str]) -> int:
         "contact_bounces": press["bounces"],
         "contact_bounce_s": press["bounce_s"],
         "contact_force_estimated_n": press["estimated_n"],
+        "contact_sideways_mm": press["sideways_mm"],
         "contact_stiffness_zz_n_per_m": press["stiffness_zz_n_per_m"],
         "deadband_leads_mm": dead["leads_mm"],
         "deadband_sink_mm_per_tick": dead["sink_mm_per_tick"],
@@ -340,6 +353,7 @@ def main(argv: list[str]) -> int:
         "profile": args.profile,
         "gains": args.gains,
         "friction_compensation": args.friction_compensation,
+        "compliance_decoupling": args.decouple_compliance,
         "kp_nm_per_rad": gains.kp,
         "kd_nm_s_per_rad": gains.kd,
         "velocity_feedforward": vff,
@@ -355,7 +369,8 @@ def main(argv: list[str]) -> int:
     summary(
         f"bench control: tracking {track['rms_mm']:.2f} mm RMS ({track_robot['rms_mm']:.2f} at robot gains), "
         f"contact {press['force_n']:.2f} N vs {press['predicted_n']:.2f} N predicted "
-        f"(overshoot {press['overshoot_n']:.2f} N, std {press['force_std_n']:.3f} N), "
+        f"(overshoot {press['overshoot_n']:.2f} N, std {press['force_std_n']:.3f} N, "
+        f"{press['sideways_mm']:.2f} mm sideways), "
         f"host tick {rtf['host_tick_us_median']:.0f} us, real-time x{rtf['realtime_factor']:.1f}, "
         f"friction deadband: {breakaway} -> {out}"
     )
