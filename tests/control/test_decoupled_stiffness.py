@@ -68,3 +68,25 @@ def test_a_push_along_z_moves_the_tip_along_z_only(airbot) -> None:
     assert joint[0] > 0.0015  # the joint springs: more than 1.5 mm along +x for 5 N up
     assert np.linalg.norm(decoupled[:2]) < 0.0002  # decoupled: under 0.2 mm sideways
     assert decoupled[2] == pytest.approx(joint[2], rel=0.1)  # as far along z as the joint springs give
+
+
+def test_near_a_singularity_the_loop_falls_back_to_the_joint_springs(airbot, monkeypatch) -> None:
+    jac = _jacobian(airbot, PRESS_Q)
+    flat = jac.copy()
+    flat[2] = flat[0]  # z moves exactly as x: the translation rows lose rank
+    with pytest.raises(FilicError, match="near a singularity"):
+        decoupled_stiffness(flat, np.asarray(airbot.control.kp_nm_per_rad))
+
+    def singular(jacobian: np.ndarray, kp: np.ndarray) -> np.ndarray:
+        return decoupled_stiffness(flat, kp)
+
+    import filic.control.runtime as runtime
+
+    monkeypatch.setattr(runtime, "decoupled_stiffness", singular)
+    plant = Plant(airbot, profile="ideal")
+    plant.set_joint_state(PRESS_Q)
+    loop = ControlLoop(airbot, plant, LoopConfig(tare_ticks=0, compliance_decoupling=True))
+    obs = loop.step_outer(loop.start().ee_pos)
+    assert obs.holding is None and loop.last_command is not None
+    np.testing.assert_array_equal(loop.last_command.kp, loop.gains.kp)
+    assert [e.name for e in loop.safety.events] == ["decoupling_singular"]

@@ -10,7 +10,7 @@ feed-forward (gravity + Coriolis). The motor computes the law itself at 2 kHz fr
 world frame at the TCP, N/m, N/rad and mixed terms): what a contact at the TCP feels. Diagonal joint springs
 couple the TCP's axes: over the peg-in-hole block the AIRBOT Play's tip moves 0.54 mm along +x for each newton
 it is pushed up, so a 4.4 N press leaves it 1.7 mm off its target sideways, against a hole clearance of 0.5 mm.
-``decoupled_stiffness`` is the nearest joint stiffness matrix whose force-to-translation compliance is diagonal
+``decoupled_stiffness`` is a joint stiffness matrix whose force-to-translation compliance is diagonal
 (``LoopConfig(compliance_decoupling=True)``: its diagonal is the motors' kp, the cross terms go into tau_ff).
 """
 
@@ -105,13 +105,16 @@ def decoupled_stiffness(jacobian: np.ndarray, kp: np.ndarray) -> np.ndarray:
     A pure force along world x, y or z at the TCP then moves the tip along that axis only, as far as the diagonal
     springs K (n,) would. K_q^-1 = K^-1 + K^-1 J_v^T C^-1 (diag C - C) C^-1 J_v K^-1 changes the joint compliance
     only within the three directions that move the tip (K-weighted), and stays positive definite because diag C
-    is. ``jacobian``: the TCP Jacobian (6, n; linear rows first, world). Needs every K > 0 and J_v of rank 3.
+    is. ``jacobian``: the TCP Jacobian (6, n; linear rows first, world). Needs every K > 0 and J_v of rank 3
+    (FilicError near a singularity of the tip's translation).
     """
     kp = np.asarray(kp, dtype=float)
     if np.any(kp <= 0):
         raise FilicError("decoupled stiffness needs a positive stiffness on every joint")
     weighted = np.asarray(jacobian, dtype=float)[:3] / kp  # J_v K^-1 (3, n)
     compliance = weighted @ jacobian[:3].T
+    if np.linalg.cond(compliance) > 1e8:
+        raise FilicError("decoupled stiffness: the TCP Jacobian is near a singularity (its translation rows lose rank)")
     inverse = np.linalg.inv(compliance)
     change = inverse @ (np.diag(np.diag(compliance)) - compliance) @ inverse
     return np.linalg.inv(np.diag(1.0 / kp) + weighted.T @ change @ weighted)

@@ -488,10 +488,15 @@ class ControlLoop:
             tau_hat = tau_hat + self.friction_ff.torque(q_set, q)
         kp = None
         if self.cfg.compliance_decoupling:  # the twin is synced to q: its Jacobian is this reading's
-            stiffness = decoupled_stiffness(self.twin.jacobian(), self.gains.kp)
-            kp = np.minimum(np.diag(stiffness), self._kp_max)  # the motors' springs, within their range
-            stiffness[np.diag_indices(self.n)] -= kp
-            tau_hat = tau_hat + stiffness @ (q_set - q)  # the cross terms (and any excess) at the host rate
+            try:
+                stiffness = decoupled_stiffness(self.twin.jacobian(), self.gains.kp)
+            except FilicError:  # near a singularity: the joint springs for this tick
+                stiffness = None
+            safety.flag("decoupling_singular", stiffness is None, t, "TCP Jacobian near a singularity")
+            if stiffness is not None:
+                kp = np.minimum(np.diag(stiffness), self._kp_max)  # the motors' springs, within their range
+                stiffness[np.diag_indices(self.n)] -= kp
+                tau_hat = tau_hat + stiffness @ (q_set - q)  # the cross terms (and any excess) at the host rate
         checked = safety.finalize_command(self.law.command(q_set, tau_hat, v_hat, t, kp), q, v, t)
         if checked is None:
             self._hold_last_command("command_not_finite")
