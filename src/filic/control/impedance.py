@@ -100,21 +100,25 @@ def cartesian_stiffness(jacobian: np.ndarray, kp: np.ndarray) -> np.ndarray:
 
 def decoupled_stiffness(jacobian: np.ndarray, kp: np.ndarray) -> np.ndarray:
     """Joint stiffness matrix K_q (n x n, Nm/rad, symmetric positive definite) whose TCP force-to-translation
-    compliance J_v K_q^-1 J_v^T is the diagonal of the joint springs' C = J_v K^-1 J_v^T (3 x 3, m/N).
+    compliance J_v K_q^-1 J_v^T is D = diag(C), the diagonal of the joint springs' C = J_v K^-1 J_v^T (3 x 3, m/N).
 
     A pure force along world x, y or z at the TCP then moves the tip along that axis only, as far as the diagonal
-    springs K (n,) would. K_q^-1 = K^-1 + K^-1 J_v^T C^-1 (diag C - C) C^-1 J_v K^-1 changes the joint compliance
-    only within the three directions that move the tip (K-weighted), and stays positive definite because diag C
-    is. ``jacobian``: the TCP Jacobian (6, n; linear rows first, world). Needs every K > 0 and J_v of rank 3
-    (FilicError near a singularity of the tip's translation).
+    springs K (n,) would. K_q = K + J_v^T (D^-1 - C^-1) J_v: the joint springs plus, through J_v, the decoupled
+    minus the springs' translational stiffness at the TCP. Equivalently K_q^-1 = K^-1 + K^-1 J_v^T C^-1 (D - C)
+    C^-1 J_v K^-1, which changes the joint compliance only within the three directions that move the tip and
+    stays positive definite because D is. ``jacobian``: the TCP Jacobian (6, n; linear rows first, world).
+    Needs every K > 0 and J_v of rank 3 (FilicError near a singularity of the tip's translation).
     """
     kp = np.asarray(kp, dtype=float)
     if np.any(kp <= 0):
         raise FilicError("decoupled stiffness needs a positive stiffness on every joint")
-    weighted = np.asarray(jacobian, dtype=float)[:3] / kp  # J_v K^-1 (3, n)
-    compliance = weighted @ jacobian[:3].T
-    if np.linalg.cond(compliance) > 1e8:
+    linear = np.asarray(jacobian, dtype=float)[:3]
+    compliance = (linear / kp) @ linear.T
+    diagonal = np.diag(compliance)
+    # det C / prod(diag C) is 1 for uncoupled axes and 0 where the translation rows lose rank (Hadamard)
+    if not np.linalg.det(compliance) > 1e-9 * np.prod(diagonal):
         raise FilicError("decoupled stiffness: the TCP Jacobian is near a singularity (its translation rows lose rank)")
-    inverse = np.linalg.inv(compliance)
-    change = inverse @ (np.diag(np.diag(compliance)) - compliance) @ inverse
-    return np.linalg.inv(np.diag(1.0 / kp) + weighted.T @ change @ weighted)
+    change = np.diag(1.0 / diagonal) - np.linalg.inv(compliance)
+    stiffness = linear.T @ change @ linear
+    stiffness[np.diag_indices(len(kp))] += kp
+    return stiffness
