@@ -70,9 +70,9 @@ def recorded_block_height(record: dict[str, Any]) -> float:
 
 
 def recorded_compliance_decoupling(record: dict[str, Any]) -> bool:
-    """Whether the inner loop of a recording, or of a policy config's ``extra`` copied from one, cancelled the joint
-    springs' cross-axis press deflection (``filic.control.decoupling``); False (the paper's law) for those from
-    before the setting."""
+    """Whether the inner loop of a recording, or of a policy config's ``extra`` copied from one, ran the decoupled
+    joint stiffness (``filic.control.impedance.decoupled_stiffness``); False (the paper's diagonal springs) for
+    those from before the setting."""
     return bool(record.get("compliance_decoupling", False))
 
 

@@ -46,7 +46,7 @@ class EnvConfig:
     friction_compensation: float = 0.0  # inner-loop Coulomb feed-forward, fraction of the identified level
     wrist_fovy_deg: float | None = None  # the wrist camera's vertical field of view (deg); None: the robot file's
     estimator_stiction: bool = False  # the estimator's static friction band (filic.estimation.estimators)
-    compliance_decoupling: bool = False  # the inner loop cancels the springs' cross-axis press deflection
+    compliance_decoupling: bool = False  # the inner loop's decoupled joint stiffness (LoopConfig)
     task: PegInHoleConfig = field(default_factory=PegInHoleConfig)
 
 

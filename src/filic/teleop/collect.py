@@ -228,7 +228,8 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     block is raised or lowered uniformly within +- this (m) each episode (``PegInHoleConfig.perturb_height_m``),
     kept in the record so that evaluation draws its trials the same way. ``expert_search``: how the expert searches
     on the face (``filic.teleop.expert.EXPERT_SEARCHES``), kept in the record. ``compliance_decoupling``: the inner
-    loop cancels the springs' cross-axis press deflection (``filic.control.decoupling``), kept in the record."""
+    loop runs the joint stiffness matrix with no cross terms between the TCP's forces
+    (``filic.control.impedance.decoupled_stiffness``), kept in the record."""
     from filic.sim.env import EnvConfig, wrist_fovy_of_robot
     from filic.teleop.expert import EXPERT_VERSION
 
@@ -417,10 +418,10 @@ def main(argv: list[str]) -> int:
                         "touched, its first step towards +x, 'spiral_random' the same from a random direction each "
                         "search; both beyond the paper (scripted expert only)")
     parser.add_argument("--decouple-compliance", action="store_true",
-                        help="the inner loop moves its set-point against the joint springs' cross-axis deflection "
-                        "under the estimated contact force, so that a press does not push the tip sideways (beyond "
-                        "the paper; filic.control.decoupling); training and evaluation then run the loop the same "
-                        "way (scripted expert only)")
+                        help="the inner loop runs the joint stiffness matrix whose TCP force-to-translation compliance "
+                        "has no cross terms, so that a press does not push the tip sideways (beyond the paper; "
+                        "filic.control.impedance.decoupled_stiffness); training and evaluation then run the loop "
+                        "the same way (scripted expert only)")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         raise FilicError("--episodes must be at least 1")
