@@ -90,3 +90,11 @@ def test_near_a_singularity_the_loop_falls_back_to_the_joint_springs(airbot, mon
     assert obs.holding is None and loop.last_command is not None
     np.testing.assert_array_equal(loop.last_command.kp, loop.gains.kp)
     assert [e.name for e in loop.safety.events] == ["decoupling_singular"]
+
+
+def test_decoupling_with_a_joint_spring_off_is_refused_at_start(airbot) -> None:
+    """A zero K would make every tick's decoupled stiffness fail; the loop says so once, when it is built."""
+    plant = Plant(airbot, profile="ideal")
+    config = LoopConfig(compliance_decoupling=True, kp_nm_per_rad=(200.0, 200.0, 200.0, 40.0, 40.0, 0.0))
+    with pytest.raises(FilicError, match="compliance decoupling needs a positive stiffness"):
+        ControlLoop(airbot, plant, config)

@@ -144,10 +144,8 @@ def contact(robot: RobotConfig, profile: str, config: LoopConfig, seed: int = 0,
     q = plant.q_true
     loop.twin.sync(q, np.zeros(loop.n))
     jac = loop.twin.jacobian()
-    if config.compliance_decoupling:
-        k_x = np.linalg.inv(jac @ np.linalg.solve(decoupled_stiffness(jac, loop.gains.kp), jac.T))
-    else:
-        k_x = cartesian_stiffness(jac, loop.gains.kp)
+    joint = decoupled_stiffness(jac, loop.gains.kp) if config.compliance_decoupling else loop.gains.kp
+    k_x = cartesian_stiffness(jac, joint)
     tip, _ = plant.tcp_pose()
     delta = _pose_delta(loop, q, loop.q_set)
     predicted = float(-(k_x @ delta)[2])

@@ -87,11 +87,15 @@ class ImpedanceLaw:
 
 
 def cartesian_stiffness(jacobian: np.ndarray, kp: np.ndarray) -> np.ndarray:
-    """K_x = (J K^-1 J^T)^-1 (6 x 6) from the TCP Jacobian (6, n; linear rows first, world) and joint K (n,).
+    """K_x = (J K^-1 J^T)^-1 (6 x 6) from the TCP Jacobian (6, n; linear rows first, world) and the joint
+    stiffness K: per joint (n,), or a joint stiffness matrix (n, n) such as ``decoupled_stiffness``'s.
 
-    Needs every K > 0 and a full-rank J (6 <= n, away from singularities).
+    Needs every K > 0 (a positive definite matrix) and a full-rank J (6 <= n, away from singularities).
     """
     kp = np.asarray(kp, dtype=float)
+    if kp.ndim == 2:
+        compliance = jacobian @ np.linalg.solve(kp, jacobian.T)
+        return np.linalg.inv(compliance)
     if np.any(kp <= 0):
         raise FilicError("Cartesian stiffness needs a positive stiffness on every joint")
     compliance = (jacobian / kp) @ jacobian.T

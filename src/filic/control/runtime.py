@@ -184,6 +184,9 @@ class ControlLoop:
         self.gains, self.velocity_feedforward = resolve_gains(
             robot_config, cfg.gains, cfg.kp_nm_per_rad, cfg.kd_nm_s_per_rad, cfg.velocity_feedforward)
         self.law = ImpedanceLaw(self.gains)
+        if cfg.compliance_decoupling and np.any(self.gains.kp <= 0):  # else every tick would fall back
+            raise FilicError("compliance decoupling needs a positive stiffness on every joint, got "
+                             f"{self.gains.kp.tolist()}")
         self._kp_max = robot_config.motors.kp_max if robot_config.motors is not None else math.inf
         self.estimator = make_estimator(cfg.estimator, self.twin, rate_hz=cfg.host_hz)
         if cfg.calibration is not None:
