@@ -205,3 +205,51 @@ def test_motion_ticks_train_serve_and_export(tiny_dataset: Path, tmp_path: Path)
     assert "motion" in [i.name for i in onnx.load(str(onnx_policy._run.path)).graph.input]
     plain = FilicModel(make_config("cpu", "pos_ef", **TINY))
     assert plain.motion_proj is None and plain.extra_pos.num_embeddings == 2
+
+
+def test_episode_time_train_serve_and_export(tiny_dataset: Path, tmp_path: Path) -> None:
+    """``episode_time``: the samples carry the frame's time since the episode's first (s); serving counts the
+    ticks ``act`` served (queued ones too) and ``reset`` restarts the clock; the time changes the chunk (a stuck
+    observation no longer gives the same target for ever); torch and ONNX agree; a policy without it keeps ACT's
+    inputs."""
+    from filic.policy.dataset import ChunkDataset, split_episodes
+    from filic.policy.modeling_filic import TIME_PERIODS_S, time_features
+
+    features = time_features(torch.tensor([[0.0], [0.25]]))
+    assert features.shape == (2, 2 * len(TIME_PERIODS_S))
+    np.testing.assert_allclose(features[0].numpy(), [0.0] * len(TIME_PERIODS_S) + [1.0] * len(TIME_PERIODS_S))
+    assert features[1, 0].item() == pytest.approx(0.0, abs=1e-6) and features[1, 1].item() == pytest.approx(1.0)
+    run = tmp_path / "time"
+    args = ["--dataset", str(tiny_dataset), "--out", str(run), "--steps", "3", "--val-every", "0",
+            *tiny_set_args(), "--set", "episode_time=true"]
+    assert train.main(args) == 0
+    policy = FilicPolicy.load(run, backend="torch", ensemble=False, action_steps=2)
+    model = policy.model
+    assert model.config.episode_time and model.time_proj is not None and model.extra_pos.num_embeddings == 3
+    ds = LeRobotDataset.open(tiny_dataset)
+    train_eps, _ = split_episodes(ds.num_episodes, 0.1, 0)
+    chunks = ChunkDataset(ds, train_eps, model.config)
+    assert chunks[5]["time"].item() == pytest.approx(5 / model.config.fps)
+    obs = _episode_obs(tiny_dataset)[:6]
+    seen = []
+    original = policy.predict_chunk
+    policy.predict_chunk = lambda o: (seen.append(policy.inputs(o)["time"][0, 0]), original(o))[1]  # type: ignore[method-assign]
+    for o in obs:  # forward passes at ticks 0, 2, 4 (two targets each); ticks 1, 3, 5 are served from the queue
+        policy.act(o)
+    np.testing.assert_allclose(seen, [0.0, 2 / 25, 4 / 25], atol=1e-7)
+    policy.reset()
+    assert policy.inputs(obs[4])["time"][0, 0] == 0.0  # a new episode: its clock starts again
+    policy.predict_chunk = original  # type: ignore[method-assign]
+    at_start = policy.predict_chunk(obs[0])
+    for _ in range(11):
+        policy.act(obs[0])  # the same observation, ten ticks on
+    assert not np.allclose(policy.predict_chunk(obs[0]), at_start, atol=1e-6)
+    onnx_policy = FilicPolicy.load(run, backend="onnx", ensemble=False)
+    torch_policy = FilicPolicy.load(run, backend="torch", ensemble=False)
+    for o in obs[:4]:
+        onnx_policy.act(o)
+        torch_policy.act(o)
+        np.testing.assert_allclose(onnx_policy.predict_chunk(o), torch_policy.predict_chunk(o), atol=1e-5)
+    assert "time" in [i.name for i in onnx.load(str(onnx_policy._run.path)).graph.input]
+    plain = FilicModel(make_config("cpu", "pos_ef", **TINY))
+    assert plain.time_proj is None and plain.extra_pos.num_embeddings == 2

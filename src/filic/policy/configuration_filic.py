@@ -73,6 +73,11 @@ class FilicConfig:
     # paper; the same for every variant). A memoryless policy cannot tell where in a demonstrated motion it is
     # (a blind spiral's phase); its recent motion shows it. 0: ACT's single observation
     motion_ticks: int = 0
+    # True: the policy also reads the time since the episode's first frame (s), as sines and cosines of periods
+    # 0.5..32 s (``time_features``), one more encoder token (beyond the paper; the same for every variant). A
+    # memoryless policy whose peg is stuck sees the same observation tick after tick and so commands the same
+    # target for ever; the time changes. False: ACT's single observation
+    episode_time: bool = False
     image_size: tuple[int, int] = (240, 320)
     fps: float = 25.0
     # vision backbone

@@ -130,7 +130,7 @@ class ChunkDataset(Dataset[dict[str, torch.Tensor]]):
         self.ds = ds
         self.cache_dir = cache_dir
         k = config.chunk_size
-        states, cues, actions, frames, chunk_idx, pad, motions = [], [], [], [], [], [], []
+        states, cues, actions, frames, chunk_idx, pad, motions, times = [], [], [], [], [], [], [], []
         offset = 0
         for e in episodes:
             cols = ds.episode(e)
@@ -140,6 +140,8 @@ class ChunkDataset(Dataset[dict[str, torch.Tensor]]):
             states.append(select(cols[config.state_key], None).reshape(length, -1))
             if config.motion_ticks:
                 motions.append(state_motion(states[-1], config.motion_ticks))
+            if config.episode_time:
+                times.append((np.arange(length, dtype=np.float32) / np.float32(config.fps))[:, None])
             actions.append(select(cols[config.action_key], None).reshape(length, -1))
             if config.cue_key is not None:
                 cues.append(select(cols[config.cue_key].reshape(length, -1), config.cue_indices))
@@ -154,6 +156,7 @@ class ChunkDataset(Dataset[dict[str, torch.Tensor]]):
         self.action = torch.from_numpy(np.concatenate(actions))
         self.cue = torch.from_numpy(np.concatenate(cues)) if cues else None
         self.motion = torch.from_numpy(np.concatenate(motions)) if motions else None
+        self.time = torch.from_numpy(np.concatenate(times)) if times else None  # (N, 1), s since the first frame
         self.frame_index = np.concatenate(frames)
         self.chunk_index = torch.from_numpy(np.concatenate(chunk_idx))
         self.is_pad = torch.from_numpy(np.concatenate(pad))
@@ -198,6 +201,8 @@ class ChunkDataset(Dataset[dict[str, torch.Tensor]]):
             sample["cue"] = self.cue[i]
         if self.motion is not None:
             sample["motion"] = self.motion[i]
+        if self.time is not None:
+            sample["time"] = self.time[i]
         if self.weight is not None:
             sample["weight"] = self.weight[i]
         return sample

@@ -34,7 +34,7 @@ class InferenceGraph(nn.Module):
         self.model = model
 
     def forward(self, images: torch.Tensor, state: torch.Tensor, *rest: torch.Tensor) -> torch.Tensor:
-        """``rest``: the further inputs in ``input_names`` order (cue, motion, where the model has them)."""
+        """``rest``: the further inputs in ``input_names`` order (cue, motion, time, where the model has them)."""
         batch = {"images": images, "state": state, **dict(zip(input_names(self.model)[2:], rest, strict=True))}
         out = self.model(batch, use_posterior=False).actions
         return self.model.denormalize_actions(out, batch)
@@ -47,13 +47,15 @@ def example_inputs(model: FilicModel, batch: int = 1) -> tuple[torch.Tensor, ...
     state = torch.zeros(batch, cfg.state_dim)
     cue = (torch.zeros(batch, cfg.cue_dim),) if model.has_cue else ()
     motion = (torch.zeros(batch, cfg.state_dim),) if model.motion_proj is not None else ()
-    return images, state, *cue, *motion
+    time = (torch.zeros(batch, 1),) if model.time_proj is not None else ()
+    return images, state, *cue, *motion, *time
 
 
 def input_names(model: FilicModel) -> list[str]:
-    """The graph's inputs in order: images, state, then cue and motion where the model reads them."""
+    """The graph's inputs in order: images, state, then cue, motion and time where the model reads them."""
     cue = ["cue"] if model.has_cue else []
-    return ["images", "state", *cue, *(["motion"] if model.motion_proj is not None else [])]
+    motion = ["motion"] if model.motion_proj is not None else []
+    return ["images", "state", *cue, *motion, *(["time"] if model.time_proj is not None else [])]
 
 
 def export_onnx(model: FilicModel, path: str | os.PathLike[str]) -> Path:

@@ -142,6 +142,7 @@ class FilicPolicy:
         self._queue: list[np.ndarray] = []  # the chunk's targets still to execute (action_steps > 1)
         # the states of this episode's last motion_ticks + 1 ticks (``motion_ticks``), oldest first
         self._states: deque[np.ndarray] = deque(maxlen=self.config.motion_ticks + 1)
+        self._ticks = 0  # the ticks ``act`` has served this episode (``episode_time``)
         if self.compiled:
             self._compile_now()
 
@@ -192,15 +193,17 @@ class FilicPolicy:
 
     # ---- running ------------------------------------------------------------------------------------------
     def reset(self) -> None:
-        """Start a new episode (clears the temporal ensemble, the open-loop queue and the motion history)."""
+        """Start a new episode (clears the temporal ensemble, the open-loop queue, the motion history and the
+        episode's clock)."""
         self.ensembler.reset()
         self._queue.clear()
         self._states.clear()
+        self._ticks = 0
 
     def inputs(self, obs: Mapping[str, Any]) -> dict[str, np.ndarray]:
         """Validated batch-1 arrays for the backend: images uint8 (1, n, 3, h, w), state, cue float32 (1, .), and
         with ``motion_ticks`` the motion (1, S): the state minus the oldest that ``act`` kept (this one's, if
-        none)."""
+        none); with ``episode_time`` the time (1, 1), s: this tick's since the episode's first (0 before ``act``)."""
         cfg = self.config
         missing = [k for k in self.required_keys if k not in obs]
         if missing:
@@ -224,6 +227,8 @@ class FilicPolicy:
             out["cue"] = self._vector(obs, cfg.cue_key, cfg.cue_indices, cfg.cue_dim)
         if cfg.motion_ticks:
             out["motion"] = out["state"] - (self._states[0] if self._states else out["state"])
+        if cfg.episode_time:
+            out["time"] = np.array([[max(self._ticks - 1, 0) / cfg.fps]], dtype=np.float32)
         return out
 
     @staticmethod
@@ -246,10 +251,11 @@ class FilicPolicy:
 
     def act(self, obs: Mapping[str, Any]) -> np.ndarray:
         """One policy tick: the next EE target (A,), ensembled, or the next of the chunk's ``action_steps``.
-        Call it every tick, as it keeps the state history of ``motion_ticks`` (also on ticks served from the
-        queue)."""
+        Call it every tick, as it keeps the state history of ``motion_ticks`` and the episode's clock
+        (``episode_time``), also on ticks served from the queue; ``reset`` at each episode's start."""
         if self.config.motion_ticks:
             self._states.append(self._vector(obs, self.config.state_key, None, self.config.state_dim))
+        self._ticks += 1
         if self._queue:
             return self._queue.pop(0)
         chunk = self.predict_chunk(obs)

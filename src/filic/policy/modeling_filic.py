@@ -7,8 +7,9 @@ images uint8 (B, n, 3, H, W) -> /255, ImageNet mean/std -> ResNet18 trunk (one p
 1x1 conv to hidden -> one token per feature-map cell + 2-D sine position + learned camera embedding;
 state (EE position, m) and cue (wrench N/Nm, or joint torque Nm) -> dataset mean/std -> ContactFusion ->
 proprio token; with ``motion_ticks`` > 0, the EE's displacement over those ticks (m) -> mean/std -> linear ->
-motion token; CVAE latent z (training: posterior over [CLS, state, actions]; inference: z = 0) -> latent token;
-encoder over [latent, proprio, (motion,) visual tokens]; decoder with k learned queries, ALL decoder layers in
+motion token; with ``episode_time``, the time since the episode's first frame (s) -> sines/cosines -> linear ->
+time token; CVAE latent z (training: posterior over [CLS, state, actions]; inference: z = 0) -> latent token;
+encoder over [latent, proprio, (motion,) (time,) visual tokens]; decoder with k learned queries, ALL decoder layers in
 sequence (the original ACT feeds only the first decoder layer's output to the head; not here); linear head ->
 normalised actions (B, k, A), de-normalised by ``predict``.
 
@@ -19,6 +20,7 @@ the KL summed over latent dims and averaged over the batch.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import NamedTuple
 
 import torch
@@ -29,6 +31,10 @@ from filic.policy.configuration_filic import FilicConfig
 from filic.policy.fusion import ContactFusion
 from filic.policy.normalize import ImageNormalizer, Normalizer
 from filic.policy.transformer import Decoder, Encoder, sine_2d, sinusoid_table
+
+# the periods (s) of ``time_features``: from a blind spiral's half turn to beyond an episode (12 s), so that the
+# features tell every time of an episode apart
+TIME_PERIODS_S = (0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
 
 Batch = dict[str, torch.Tensor]
 
@@ -82,7 +88,10 @@ class FilicModel(nn.Module):
         self.latent_proj = nn.Linear(cfg.latent_dim, d)
         # the EE's recent displacement (``motion_ticks``): one more token; None keeps ACT's layout (and old weights)
         self.motion_proj = nn.Linear(cfg.state_dim, d) if cfg.motion_ticks else None
-        self.extra_pos = nn.Embedding(3 if cfg.motion_ticks else 2, d)  # latent token, proprio token (, motion)
+        # the time since the episode started (``episode_time``): one more token, from its sinusoidal features
+        self.time_proj = nn.Linear(2 * len(TIME_PERIODS_S), d) if cfg.episode_time else None
+        # latent token, proprio token (, motion) (, time)
+        self.extra_pos = nn.Embedding(2 + bool(cfg.motion_ticks) + cfg.episode_time, d)
         self.encoder = Encoder(cfg.n_encoder_layers, d, cfg.n_heads, cfg.dim_feedforward, cfg.dropout)
         self.decoder = Decoder(cfg.n_decoder_layers, d, cfg.n_heads, cfg.dim_feedforward, cfg.dropout)
         self.query_embed = nn.Embedding(cfg.chunk_size, d)
@@ -211,6 +220,8 @@ class FilicModel(nn.Module):
         extra = [self.latent_proj(z)[:, None], proprio[:, None]]
         if self.motion_proj is not None and self.motion_norm is not None:
             extra.append(self.motion_proj(self.motion_norm(batch["motion"].float()).to(dt))[:, None])
+        if self.time_proj is not None:
+            extra.append(self.time_proj(time_features(batch["time"].float()).to(dt))[:, None])
         memory = torch.cat((*extra, tokens), dim=1)
         memory_pos = torch.cat((self.extra_pos.weight[None], pos), dim=1)
         memory = self.encoder(memory, memory_pos)
@@ -235,6 +246,13 @@ class FilicModel(nn.Module):
     def predict(self, batch: Batch) -> torch.Tensor:
         """De-normalised action chunk (B, k, A) with z = 0 (the caller sets eval mode)."""
         return self.denormalize_actions(self(batch, use_posterior=False).actions, batch)
+
+
+def time_features(time_s: torch.Tensor) -> torch.Tensor:
+    """Time since the episode's first frame (B, 1), s -> (B, 2 P): sin and cos of 2 pi t / T for each period T of
+    ``TIME_PERIODS_S`` (a phase, as a diffusion timestep's embedding, rather than one raw number)."""
+    angles = 2.0 * math.pi * time_s / torch.tensor(TIME_PERIODS_S, dtype=time_s.dtype, device=time_s.device)
+    return torch.cat((angles.sin(), angles.cos()), dim=-1)
 
 
 def count_parameters(model: nn.Module) -> int:
