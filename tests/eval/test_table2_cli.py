@@ -129,7 +129,6 @@ def test_report_header_says_when_the_demonstrations_were_recorded_with_dart():
     assert recording_note({"estimator": "inverse_dynamics"}) == ""
     assert recording_note({"estimator": "momentum_observer"}) == "; wrench estimator momentum_observer"
     assert recording_note({"expert_search": "direct"}) == ""
-    assert "around the nominal hole centre" in recording_note({"expert_search": "spiral_field"})
     assert "random start direction" in recording_note({"expert_search": "spiral_random"})
 
 

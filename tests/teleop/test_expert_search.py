@@ -10,16 +10,15 @@ import pytest
 from filic.control.contact_search import spiral_offset
 from filic.errors import FilicError
 from filic.sim.env import EnvConfig, PegInHoleEnv
-from filic.sim.tasks.peg_in_hole import BLOCK_TOP_M, HOLE_BOTTOM_M, PegInHoleConfig
-from filic.teleop.expert import ExpertConfig, ScriptedExpert, spiral_field_direction
+from filic.sim.tasks.peg_in_hole import BLOCK_TOP_M, HOLE_BOTTOM_M
+from filic.teleop.expert import ExpertConfig, ScriptedExpert
 
 HOLE = np.array([0.36, 0.0])
 PRESS = np.array([0, 0, -5.0, 0, 0, 0])  # 5 N down: a touch at the face, and a press the search keeps
 
 
 def _fake_task() -> SimpleNamespace:
-    return SimpleNamespace(hole_xy=HOLE.copy(), block_top=BLOCK_TOP_M, hole_bottom=np.array([*HOLE, HOLE_BOTTOM_M]),
-                           cfg=PegInHoleConfig())
+    return SimpleNamespace(hole_xy=HOLE.copy(), block_top=BLOCK_TOP_M, hole_bottom=np.array([*HOLE, HOLE_BOTTOM_M]))
 
 
 def _on_the_face(search: str, hole: np.ndarray = HOLE, seed: int = 5) -> tuple[ScriptedExpert, np.ndarray]:
@@ -93,61 +92,6 @@ def test_the_blind_expert_inserts_in_the_simulated_loop() -> None:
             names = [e[0] for e in expert.events]
             assert success, (seed, expert.events)
             searched += names[:3] == ["touch", "correction", "insertion"]
-        assert searched >= 2
-    finally:
-        env.close()
-
-
-def test_the_spiral_field_turns_outward_inside_and_comes_back_outside() -> None:
-    """``spiral_field_direction``: unit length, counter-clockwise, outward within the searched disc, inward
-    beyond it, radial at the centre."""
-    pitch, radius = 0.0008, 0.0018
-    for r in (0.0002, 0.001, 0.0017, 0.0025, 0.004):
-        for angle in np.linspace(0.0, 2 * np.pi, 7):
-            r_hat = np.array([np.cos(angle), np.sin(angle)])
-            u = spiral_field_direction(r * r_hat, pitch, radius)
-            assert np.linalg.norm(u) == pytest.approx(1.0)
-            assert np.cross(r_hat, u) > 0  # counter-clockwise seen from above
-            assert (u @ r_hat > 0) == (r <= radius)
-    np.testing.assert_allclose(spiral_field_direction(np.zeros(2), pitch, radius), [1.0, 0.0])
-    # inside, the path's growth a turn is the pitch: tan(radial / tangential) * 2 pi r = pitch
-    u = spiral_field_direction(np.array([0.001, 0.0]), pitch, radius)
-    assert u[0] / u[1] * 2 * np.pi * 0.001 == pytest.approx(pitch)
-
-
-def test_the_field_expert_aims_at_the_nominal_centre_and_leads_the_tip_whatever_its_history() -> None:
-    """``spiral_field``: a corrective episode lands at the nominal centre, not at the perturbed hole it cannot
-    see, and on the face each target is the tip plus the lead along the field: the same tip gives the same target,
-    however long the search has run and wherever the hole is."""
-    nominal = np.array(PegInHoleConfig().hole_xy_m)
-    targets = []
-    for hole, seed in ((HOLE + np.array([0.0008, -0.0006]), 5), (HOLE + np.array([-0.0009, 0.0004]), 6)):
-        expert, tip = _on_the_face("spiral_field", hole, seed=seed)
-        np.testing.assert_allclose(expert.aim_xy, nominal)
-        for _ in range(7):  # some ticks of search history, the tip moved elsewhere
-            expert.act(tip + np.array([0.0003, 0.0, 0.0]), PRESS)
-        probe = np.array([nominal[0] + 0.0007, nominal[1] - 0.0004, BLOCK_TOP_M])
-        target = expert.act(probe, PRESS)
-        cfg = expert.cfg
-        expected = probe[:2] + cfg.field_lead_m * spiral_field_direction(probe[:2] - nominal, cfg.field_pitch_m,
-                                                                         cfg.field_radius_m)
-        np.testing.assert_allclose(target[:2], expected, atol=1e-12)
-        targets.append(target[:2])
-    np.testing.assert_allclose(targets[0], targets[1], atol=1e-12)
-
-
-def test_the_field_expert_inserts_with_the_decoupled_stiffness() -> None:
-    """Full loop, corrective episodes with DART noise: the field search finds holes perturbed to every side."""
-    from filic.teleop.collect import play_expert_episode
-
-    env = PegInHoleEnv(EnvConfig(render=False, friction_compensation=1.0, compliance_decoupling=True))
-    try:
-        searched = 0
-        for seed in (0, 2, 5):
-            obs, _ = env.reset(seed=seed)
-            success, _, expert = play_expert_episode(env, obs, seed, True, 0.0015, expert_search="spiral_field")
-            assert success, (seed, expert.events)
-            searched += [e[0] for e in expert.events][:3] == ["touch", "correction", "insertion"]
         assert searched >= 2
     finally:
         env.close()

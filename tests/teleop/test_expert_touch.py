@@ -4,7 +4,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from filic.sim.tasks.peg_in_hole import BLOCK_TOP_M, HOLE_BOTTOM_M, PegInHoleConfig
+from filic.sim.tasks.peg_in_hole import BLOCK_TOP_M, HOLE_BOTTOM_M
 from filic.teleop.expert import ScriptedExpert
 
 HOLE = np.array([0.36, 0.0])
@@ -12,8 +12,7 @@ HOLE = np.array([0.36, 0.0])
 
 def _fake_task() -> SimpleNamespace:
     """What the expert reads of the task: the hole centre and the fixed block's heights (m, world)."""
-    return SimpleNamespace(hole_xy=HOLE.copy(), block_top=BLOCK_TOP_M, hole_bottom=np.array([*HOLE, HOLE_BOTTOM_M]),
-                           cfg=PegInHoleConfig())
+    return SimpleNamespace(hole_xy=HOLE.copy(), block_top=BLOCK_TOP_M, hole_bottom=np.array([*HOLE, HOLE_BOTTOM_M]))
 PHANTOM = np.array([0, 0, -10.0, 0, 0, 0])  # 10 N "pressing down", well above the 4 N threshold
 
 

@@ -659,10 +659,7 @@ def recording_note(collection: dict[str, Any]) -> str:
     if height:
         note += f"; the block raised or lowered within +-{1000 * height:g} mm per episode (beyond the paper)"
     search = recorded_expert_search(collection)
-    if search == "spiral_field":
-        note += ("; the expert's correction a blind spiral around the nominal hole centre, its next target a "
-                 "function of where the tip is (beyond the paper)")
-    elif search != "direct":
+    if search != "direct":
         start = "a random start direction each search" if search == "spiral_random" else "starting towards +x"
         note += f"; the expert's correction a blind spiral around where it touched, {start} (beyond the paper)"
     if recorded_compliance_decoupling(collection):

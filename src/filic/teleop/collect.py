@@ -416,9 +416,7 @@ def main(argv: list[str]) -> int:
                         help="how the scripted expert searches once the peg lands on the face: 'direct' slides "
                         "towards the hole it sees (the paper's correction), 'spiral' searches blind around where it "
                         "touched, its first step towards +x, 'spiral_random' the same from a random direction each "
-                        "search, 'spiral_field' aims at the nominal hole centre and on the face leads the tip along "
-                        "an outward spiral around it, a function of where the tip is (use it with "
-                        "--decouple-compliance); all beyond the paper (scripted expert only)")
+                        "search; both beyond the paper (scripted expert only)")
     parser.add_argument("--decouple-compliance", action="store_true",
                         help="the inner loop runs the joint stiffness matrix whose TCP force-to-translation compliance "
                         "has no cross terms, so that a press does not push the tip sideways (beyond the paper; "

@@ -23,13 +23,6 @@ Strategy (the expert knows the true hole position, the way a person sees it, but
    (``filic.control.contact_search.spiral_offset``) around where it touched, until the peg drops into the mouth;
    ``search="spiral_random"`` is that spiral with its first offset in a random direction at each search (a
    fixed start sends every first step to world +x, so a policy can learn the direction by heart);
-   ``search="spiral_field"`` is a blind spiral with no hidden phase: its corrective episodes aim at the *nominal*
-   hole centre (where the hole is when unperturbed: a person who does not see the 1 mm perturbation), and on the
-   face the target is the tip plus a 1.5 mm lead along ``spiral_field_direction``, an outward Archimedean spiral
-   around that centre, so that the next target is a function of where the peg is now (which the EE position
-   shows), not of the time since the touch. It needs the decoupled stiffness (``LoopConfig.compliance_decoupling``):
-   with the joint springs the press pushes the tip off the field (measured: 26 of 40 corrective episodes against
-   40 of 40);
 5. inserts: re-centres on the hole axis and pushes down at 1.5 cm/s to 2 mm below the bottom (the bottom
    contact stops it); done when the success test holds.
 
@@ -59,28 +52,8 @@ OUTER_DT = 1.0 / 25.0
 EXPERT_VERSION = 2
 # How the expert searches once the peg lands on the face: "direct" slides towards the hole it sees (the paper's
 # force-guided correction), "spiral" searches blind around its contact point, starting towards world +x, and
-# "spiral_random" the same from a random start direction at each search, "spiral_field" a spiral around the nominal
-# hole centre whose next step depends on the tip's position only. Kept in the record (``expert_search``).
-EXPERT_SEARCHES = ("direct", "spiral", "spiral_random", "spiral_field")
-
-
-def spiral_field_direction(offset_xy: np.ndarray, pitch_m: float, radius_m: float) -> np.ndarray:
-    """Unit x/y direction (world) of the spiral field at ``offset_xy`` (m) from its centre.
-
-    Inside ``radius_m`` the field follows an outward Archimedean spiral of ``pitch_m`` per turn, counter-clockwise
-    seen from above: direction ~ (pitch / 2 pi) r_hat + r t_hat, so radial near the centre and nearly tangential
-    further out. Beyond ``radius_m`` the radial part points inward, 4 m/m of the distance beyond it, so a peg that
-    lands or slides outside comes back to the rim of the searched disc. At the centre itself r_hat is world +x."""
-    d = np.asarray(offset_xy, dtype=float)
-    r = float(np.hypot(d[0], d[1]))
-    r_hat = d / r if r > 1e-9 else np.array([1.0, 0.0])
-    t_hat = np.array([-r_hat[1], r_hat[0]])
-    if r <= radius_m:
-        radial = pitch_m / (2.0 * np.pi)
-    else:  # outside: back towards the rim, more steeply the further out
-        radial = -4.0 * (r - radius_m)
-    u = radial * r_hat + min(r, radius_m) * t_hat
-    return u / max(float(np.hypot(u[0], u[1])), 1e-12)
+# "spiral_random" the same from a random start direction at each search. Kept in the record (``expert_search``).
+EXPERT_SEARCHES = ("direct", "spiral", "spiral_random")
 
 
 @dataclass(frozen=True)
@@ -101,9 +74,6 @@ class ExpertConfig:
     corrective_aim_error_m: tuple[float, float] = (0.0006, 0.004)
     wobble_m_s: float = 0.002
     search: str = "direct"  # one of EXPERT_SEARCHES
-    field_lead_m: float = 0.0015  # spiral_field: the target's lead over the tip along the field (m)
-    field_pitch_m: float = 0.0008  # spiral_field: the spiral's growth a turn (m; the capture band is 1 mm wide)
-    field_radius_m: float = 0.0018  # spiral_field: the searched disc around the nominal centre (m)
 
 
 class ScriptedExpert:
@@ -117,13 +87,8 @@ class ScriptedExpert:
         self.corrective = corrective
         angle = rng.uniform(0.0, 2 * np.pi)
         lo, hi = config.corrective_aim_error_m if corrective else (0.0, config.single_shot_aim_error_m)
-        # spiral_field: blind to the perturbation, a corrective episode aims where the hole is when unperturbed
-        self.nominal_xy = np.asarray(task.cfg.hole_xy_m, dtype=float)
-        centre = task.hole_xy
-        if corrective and config.search == "spiral_field":
-            lo, hi, centre = 0.0, 0.0, self.nominal_xy
         radius = rng.uniform(lo, hi)
-        self.aim_xy = centre + radius * np.array([np.cos(angle), np.sin(angle)])
+        self.aim_xy = task.hole_xy + radius * np.array([np.cos(angle), np.sin(angle)])
         self.phase = "approach"
         self.target: np.ndarray | None = None
         self.contact_z: float | None = None
@@ -261,10 +226,7 @@ class ScriptedExpert:
                 self.contact_z -= 0.0005
             elif press > 8.0:
                 self.contact_z += 0.0003
-            if cfg.search == "spiral_field":  # blind, and a function of where the tip is now
-                u = spiral_field_direction(tip[:2] - self.nominal_xy, cfg.field_pitch_m, cfg.field_radius_m)
-                xy = tip[:2] + cfg.field_lead_m * u
-            elif cfg.search != "direct":  # blind: the hole's side unknown, spiral around where it touched
+            if cfg.search != "direct":  # blind: the hole's side unknown, spiral around where it touched
                 xy = self._search_centre + spiral_offset(self._search_ticks, start_angle=self._search_angle)
                 self._search_ticks += 1
             else:  # slide the peg (not the command) towards the hole; friction makes the command lead the tip
