@@ -196,13 +196,7 @@ def test_motion_ticks_train_serve_and_export(tiny_dataset: Path, tmp_path: Path)
     np.testing.assert_allclose(seen, [s[0] - s[0], s[2] - s[0], s[4] - s[1]], atol=1e-7)
     policy.reset()
     assert np.all(policy.inputs(obs[4])["motion"] == 0.0)  # a new episode: no motion yet
-    onnx_policy = FilicPolicy.load(run, backend="onnx", ensemble=False)
-    torch_policy = FilicPolicy.load(run, backend="torch", ensemble=False)
-    for o in obs[:4]:
-        onnx_policy.act(o)
-        torch_policy.act(o)
-        np.testing.assert_allclose(onnx_policy.predict_chunk(o), torch_policy.predict_chunk(o), atol=1e-5)
-    assert "motion" in [i.name for i in onnx.load(str(onnx_policy._run.path)).graph.input]
+    _onnx_serves_as_torch(run, obs[:4], "motion")
     plain = FilicModel(make_config("cpu", "pos_ef", **TINY))
     assert plain.motion_proj is None and plain.extra_pos.num_embeddings == 2
 
@@ -244,12 +238,17 @@ def test_episode_time_train_serve_and_export(tiny_dataset: Path, tmp_path: Path)
     for _ in range(11):
         policy.act(obs[0])  # the same observation, ten ticks on
     assert not np.allclose(policy.predict_chunk(obs[0]), at_start, atol=1e-6)
+    _onnx_serves_as_torch(run, obs[:4], "time")
+    plain = FilicModel(make_config("cpu", "pos_ef", **TINY))
+    assert plain.time_proj is None and plain.extra_pos.num_embeddings == 2
+
+
+def _onnx_serves_as_torch(run: Path, obs: list[dict[str, Any]], input_name: str) -> None:
+    """Both backends, fed the same ticks through ``act``, give the same chunks; the ONNX graph has the input."""
     onnx_policy = FilicPolicy.load(run, backend="onnx", ensemble=False)
     torch_policy = FilicPolicy.load(run, backend="torch", ensemble=False)
-    for o in obs[:4]:
+    for o in obs:
         onnx_policy.act(o)
         torch_policy.act(o)
         np.testing.assert_allclose(onnx_policy.predict_chunk(o), torch_policy.predict_chunk(o), atol=1e-5)
-    assert "time" in [i.name for i in onnx.load(str(onnx_policy._run.path)).graph.input]
-    plain = FilicModel(make_config("cpu", "pos_ef", **TINY))
-    assert plain.time_proj is None and plain.extra_pos.num_embeddings == 2
+    assert input_name in [i.name for i in onnx.load(str(onnx_policy._run.path)).graph.input]
