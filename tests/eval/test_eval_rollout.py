@@ -38,6 +38,9 @@ def test_eval_metrics_and_determinism_across_workers(tiny_run, tmp_path):
     assert m["trials"] == 2 and 0.0 <= m["ci95"][0] <= m["success_rate"] <= m["ci95"][1] <= 1.0
     for t in m["per_trial"]:  # the peak of any 0.5 ms step is at least that of any 40 ms mean
         assert t["peak_force_n"] >= t["peak_force_frame_n"] >= 0.0
+        if t["landing_speed_mm_s"] is not None:  # the landing's impact is one of the trial's forces
+            assert 0.0 < t["landing_time_s"] <= t["steps"] / 25.0 and t["landing_peak_n"] <= t["peak_force_n"]
+    assert m["landed"] == sum(t["landing_speed_mm_s"] is not None for t in m["per_trial"])
     strip = lambda r: [{k: v for k, v in t.items()} for t in r["per_trial"]]  # noqa: E731
     assert strip(runs[1]) == strip(runs[2])
     failures = m["trials"] - m["successes"]

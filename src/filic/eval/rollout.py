@@ -4,7 +4,8 @@ Policy (25 Hz) -> EE target -> IK -> impedance at 2 kHz -> plant. Trial i always
 environment seed ``seed + i`` (hole perturbation), the same for every checkpoint and whatever the number of
 worker processes; the policy is deterministic (z = 0, eval mode, one torch thread per worker).
 Per trial: success, time to insert (s), peak true contact force (N, plant truth: the largest at any 0.5 ms
-physics step, and the largest 40 ms mean). Failed trials are kept as
+physics step, and the largest 40 ms mean), and the landing (``filic.eval.landing``: the tip's speed before first
+contact, mm/s, and the impact's 0.5 ms peak, N). Failed trials are kept as
 frame strips (``OUT/failures/trial_XXX.png``) so a person can see how they failed.
 ``--trace 0,3`` also keeps those trials' per-tick state, command and wrench (``OUT/traces/trace_XXX.csv`` and a
 plot of the tip's height, the commanded lead and the estimated vs true force), to see why a policy stalls.
@@ -43,6 +44,7 @@ from filic.data.collection import (
 from filic.errors import FilicError
 from filic.estimation.estimators import METHODS
 from filic.eval.failures import failure_summary
+from filic.eval.landing import landing, landing_summary
 from filic.eval.stats import wilson_interval
 from filic.outputs import prepare_out, progress, summary, write_metrics
 
@@ -137,6 +139,9 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     info: dict[str, Any] = {"success": False}
     steps = 0
     trace: list[list[float]] = []
+    heights = [float(obs["observation.state"][2])]  # per frame, for the landing (filic.eval.landing)
+    forces = [float(np.linalg.norm(obs["observation.wrench_true"][:3]))]
+    step_peaks = [0.0]
     search = ContactSearch(ContactSearchConfig(amplitude_m=job.contact_search_m)) if job.contact_search_m else None
     for steps in range(1, env.cfg.task.max_steps + 1):
         action = policy.act(obs)
@@ -148,11 +153,14 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         if job.keep_frames and (steps - 1) % STRIP_EVERY == 0:
             strip.append(np.concatenate([obs["observation.images.eye_side"], obs["observation.images.eye_arm"]], 0))
         obs, _, terminated, truncated, info = env.step(action)
-        peak = max(peak, float(info.get("true_force_peak_n") or 0.0))  # the largest of every physics step's
-        peak_frame = max(peak_frame, float(np.linalg.norm(obs["observation.wrench_true"][:3])))  # of 40 ms means
+        step_peaks.append(float(info.get("true_force_peak_n") or 0.0))  # the largest of this tick's physics steps
+        forces.append(float(np.linalg.norm(obs["observation.wrench_true"][:3])))  # this tick's 40 ms mean
+        heights.append(float(obs["observation.state"][2]))
+        peak, peak_frame = max(peak, step_peaks[-1]), max(peak_frame, forces[-1])
         if terminated or truncated:
             break
     success = bool(info["success"])
+    landed = landing(heights, forces, step_peaks)
     return {
         "trial": job.trial,
         "seed": job.seed,
@@ -161,6 +169,9 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         "time_s": steps / 25.0 if success else None,
         "peak_force_n": peak,
         "peak_force_frame_n": peak_frame,
+        "landing_time_s": None if landed["touch_tick"] is None else landed["touch_tick"] / 25.0,
+        "landing_speed_mm_s": landed["speed_mm_s"],
+        "landing_peak_n": landed["peak_n"],
         "holding": info.get("holding"),
         "final_tcp_m": [float(x) for x in info.get("tcp_true", np.zeros(3))],
         "hole_xy_m": [float(x) for x in info.get("hole_xy", np.zeros(2))],
@@ -227,7 +238,8 @@ def summarize_trials(per_trial: list[dict[str, Any]]) -> dict[str, Any]:
     """The contract's figures of a list of trial results: success rate, Wilson 95 % interval, trials, successes,
     mean time to insert (s, successful trials), median peak true contact force (N; the largest at any 0.5 ms
     physics step, impacts included) and median peak of the 40 ms means (N; what a 25 Hz sensor would show; trials
-    recorded before it existed have none), and where the failures ended (``filic.eval.failures``)."""
+    recorded before it existed have none), how the peg landed (``filic.eval.landing``) and where the failures
+    ended (``filic.eval.failures``)."""
     successes = sum(bool(r["success"]) for r in per_trial)
     times = [r["time_s"] for r in per_trial if r["success"]]
     peaks = [r["peak_force_n"] for r in per_trial]
@@ -240,6 +252,7 @@ def summarize_trials(per_trial: list[dict[str, Any]]) -> dict[str, Any]:
         "mean_time_s": float(np.mean(times)) if times else None,
         "peak_force_n_median": float(np.median(peaks)) if peaks else None,
         "peak_force_frame_n_median": float(np.median(frame_peaks)) if frame_peaks else None,
+        **landing_summary(per_trial),
         "failures": failure_summary(per_trial),
     }
 

@@ -43,6 +43,7 @@ from filic.data.collection import (
 )
 from filic.errors import FilicError
 from filic.estimation.estimators import METHODS
+from filic.eval.landing import demonstration_landings
 from filic.eval.rollout import DEFAULT_ACTION_STEPS
 from filic.eval.stats import compare_rates
 from filic.outputs import prepare_out, summary, write_json, write_metrics
@@ -295,7 +296,8 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
                  ensembled: dict[str, dict[str, Any]] | None = None,
                  leakage: dict[str, list[float]] | None = None, dagger: dict[str, Any] | None = None,
                  action_steps: int = DEFAULT_ACTION_STEPS, searched: dict[str, Any] | None = None,
-                 leakage_search: dict[str, list[float]] | None = None) -> Path:
+                 leakage_search: dict[str, list[float]] | None = None,
+                 demo_landing_mm_s: list[float] | None = None) -> Path:
     """``report.md``: our table beside the paper's, intervals, tests, training figures."""
     lines = [f"# Table II in simulation\n\n{header}\n",
              "| proprioceptive input | ours: success (95% Wilson CI) | successes | paper | mean time (s) | "
@@ -326,6 +328,7 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
               "| comparison | difference (pp) | 95% CI (Newcombe) | Fisher exact p |", "|---|---|---|---|"]
     lines += _comparison_rows(comparisons)
     lines += _failure_lines(results)
+    lines += _landing_lines(results, demo_landing_mm_s)
     if dagger:
         lines += _dagger_lines(results, dagger)
     if leakage:
@@ -398,6 +401,29 @@ def _comparisons(results: dict[str, dict[str, Any]]) -> dict[str, dict[str, floa
         ra, rb = results[a], results[b]
         out[f"{b} vs {a}"] = compare_rates(ra["successes"], ra["trials"], rb["successes"], rb["trials"])
     return out
+
+
+def _landing_lines(results: dict[str, dict[str, Any]], demo_speeds: list[float] | None) -> list[str]:
+    """The report's table of how the peg lands (``filic.eval.landing``): speed before first contact and impact."""
+    import numpy as np
+
+    rows = [(v, r) for v, r in results.items() if r.get("landed")]
+    if not rows:
+        return []
+    lines = ["", "## How the peg lands", "",
+             "The tip's downward speed over the tick before its first contact (40 ms mean true |F| above 1 N) and "
+             "the largest 0.5 ms force from that tick to two after it (`filic/eval/landing.py`). The largest force "
+             "of a trial is mostly this impact: a few milliseconds that no 25 Hz estimate, nor the force stop "
+             "acting on it, can see; coming down slower is what lowers it.", "",
+             "| source | landed | landing speed (mm/s): median | landing peak (N): median | trials whose largest "
+             "force is the landing's |", "|---|---|---|---|---|"]
+    if demo_speeds:
+        lines.append(f"| demonstrations (the expert) | {len(demo_speeds)} | {float(np.median(demo_speeds)):.1f} "
+                     f"(10-90 %: {np.percentile(demo_speeds, 10):.1f}-{np.percentile(demo_speeds, 90):.1f}) | - | - |")
+    for v, r in rows:
+        lines.append(f"| {LABELS[v]} | {r['landed']}/{r['trials']} | {r['landing_speed_mm_s_median']:.1f} | "
+                     f"{r['landing_peak_n_median']:.1f} | {100 * r['landing_peak_share']:.0f} % |")
+    return lines
 
 
 def _failure_lines(results: dict[str, dict[str, Any]]) -> list[str]:
@@ -577,6 +603,9 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
             dagger["rollout_success"][v] = rollout_success
         dagger["comparisons"] = _comparisons(dagger["results"])
     leak, leak_search = cue_leakage(data_root, seed)
+    from filic.data.lerobot import LeRobotDataset
+
+    demo_landing = demonstration_landings(LeRobotDataset.open(data_root))
     seconds = time.perf_counter() - t0
     invocations = [*previous, {"seconds": round(seconds, 1), "stages": stage_s}]
     ran = ", ".join(f"{k} {v / 60:.1f}" for k, v in stage_s.items() if v >= 1.0) or "nothing (all reused)"
@@ -596,11 +625,12 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
     _bar_chart(out / "table2.png", results, f"Table II in simulation ({preset} preset, {trials} trials each)",
                dagger["results"] if dagger else None)
     write_report(out, results, comparisons, header, runs, ensembled, leak, dagger, action_steps, searched,
-                 leak_search)
+                 leak_search, demo_landing)
     metrics: dict[str, Any] = {**results, "demos": collection.get("episodes"), "preset": preset,
                                "comparisons": comparisons, "trials": trials, "seeds": seeds, "seconds": seconds,
                                "invocations": invocations, "cue_leakage_r2": leak,
                                "cue_leakage_search_r2": leak_search,
+                               "demonstration_landing_speed_mm_s": demo_landing,
                                "paper": PAPER, "execution": "chunk", "action_steps": action_steps,
                                "with_temporal_ensembling": ensembled, "with_contact_search": searched,
                                "train_jobs": jobs,
