@@ -134,7 +134,6 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
                                action_steps=job.action_steps)
     obs, _ = env.reset(seed=job.seed)
     policy.reset()
-    peak = peak_frame = 0.0
     strip: list[np.ndarray] = []
     info: dict[str, Any] = {"success": False}
     steps = 0
@@ -156,7 +155,6 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         step_peaks.append(float(info.get("true_force_peak_n") or 0.0))  # the largest of this tick's physics steps
         forces.append(float(np.linalg.norm(obs["observation.wrench_true"][:3])))  # this tick's 40 ms mean
         heights.append(float(obs["observation.state"][2]))
-        peak, peak_frame = max(peak, step_peaks[-1]), max(peak_frame, forces[-1])
         if terminated or truncated:
             break
     success = bool(info["success"])
@@ -167,8 +165,8 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         "success": success,
         "steps": steps,
         "time_s": steps / 25.0 if success else None,
-        "peak_force_n": peak,
-        "peak_force_frame_n": peak_frame,
+        "peak_force_n": max(step_peaks),  # the largest of every physics step's
+        "peak_force_frame_n": max(forces[1:]),  # of the 40 ms means (the frame before the first tick not counted)
         "landing_time_s": None if landed["touch_tick"] is None else landed["touch_tick"] / 25.0,
         "landing_speed_mm_s": landed["speed_mm_s"],
         "landing_peak_n": landed["peak_n"],
