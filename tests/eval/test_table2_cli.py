@@ -130,6 +130,8 @@ def test_report_header_says_when_the_demonstrations_were_recorded_with_dart():
     assert recording_note({"estimator": "momentum_observer"}) == "; wrench estimator momentum_observer"
     assert recording_note({"expert_search": "direct"}) == ""
     assert "random start direction" in recording_note({"expert_search": "spiral_random"})
+    assert recording_note({"expert_overrides": {"landing_speed": 0.005}}) == (
+        "; the expert's landing_speed = 0.005 (beyond the paper)")
 
 
 def test_table2_refuses_a_recording_made_with_another_protocol(tmp_path: Path,
@@ -171,6 +173,23 @@ def test_table2_records_with_the_protocol_asked_for(tmp_path: Path, monkeypatch:
     assert flag(calls[0], "--friction-compensation") == table2.DEFAULT_FRICTION_COMPENSATION
     assert (flag(calls[1], "--command-noise-mm"), flag(calls[1], "--friction-compensation")) == (0.7, 0.5)
     assert [argv[argv.index("--estimator") + 1] for argv in calls] == [table2.DEFAULT_ESTIMATOR, "momentum_observer"]
+
+
+def test_table2_resumes_a_recording_with_its_expert_settings(tmp_path: Path,
+                                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    """A partial recording made with ``filic collect --expert-set`` goes on with the same settings."""
+    import filic.teleop.collect as collect
+    from filic.data.collection import collection_path
+    from filic.eval import table2
+
+    root = tmp_path / "d"
+    collection_path(root).parent.mkdir(parents=True)
+    collection_path(root).write_text(json.dumps({"attempts": [{"attempt": 0}], "episodes": 1,
+                                                 "expert_overrides": {"landing_speed": 0.005}}))
+    calls: list[list[str]] = []
+    monkeypatch.setattr(collect, "main", lambda argv: calls.append(argv) or 0)
+    table2.ensure_dataset(root, 3, 0, 1, "32x48")
+    assert "--expert-set=landing_speed=0.005" in calls[0]
 
 
 def test_table2_uses_a_dataset_filic_did_not_record_as_it_is(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -149,3 +149,24 @@ def test_compliance_decoupling_is_recorded_and_kept_on_resume(tmp_path, capsys):
     assert LeRobotDataset.open(root).num_episodes == 2
     assert main(["collect", "--out", str(tmp_path / "y"), "--teleop", "keyboard", "--decouple-compliance"]) == 2
     assert "for the scripted expert only" in capsys.readouterr().err
+
+
+def test_expert_settings_are_recorded_and_kept_on_resume(tmp_path, capsys):
+    """--expert-set landing_speed=0.005: kept in the record; a resume without it is refused, as a bad setting."""
+    from filic.data.collection import load_collection, recorded_expert_overrides
+
+    root = tmp_path / "es"
+    args = ["collect", "--episodes", "2", "--workers", "1", "--image-size", "32x48", "--out", str(root)]
+    assert main([*args, "--expert-set", "landing_speed=0.005"]) == 0
+    assert recorded_expert_overrides(load_collection(root)) == {"landing_speed": 0.005}
+    capsys.readouterr()
+    assert main([*args[:2], "3", *args[3:]]) == 2
+    assert "recorded with --expert-set landing_speed=0.005, not no --expert-set" in capsys.readouterr().err
+    assert main([*args[:2], "3", *args[3:], "--expert-set", "landing_speed=5e-3"]) == 0  # the same value resumes
+    assert LeRobotDataset.open(root).num_episodes == 3
+    capsys.readouterr()
+    assert main([*args[:-1], str(tmp_path / "bad"), "--expert-set", "landing_sped=0.005"]) == 2
+    err = capsys.readouterr().err
+    assert "no setting 'landing_sped'" in err and "Traceback" not in err and not (tmp_path / "bad").exists()
+    assert main(["collect", "--out", str(tmp_path / "y"), "--teleop", "keyboard", "--expert-set", "hover_m=0.01"]) == 2
+    assert "for the scripted expert only" in capsys.readouterr().err

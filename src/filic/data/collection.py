@@ -82,6 +82,12 @@ def recorded_expert_search(record: dict[str, Any]) -> str:
     return str(record.get("expert_search", "direct"))
 
 
+def recorded_expert_overrides(record: dict[str, Any]) -> dict[str, Any]:
+    """The scripted expert's settings a recording changed from ``filic.teleop.expert.ExpertConfig``'s defaults
+    (``filic collect --expert-set``, field: value); {} for records without any."""
+    return dict(record.get("expert_overrides") or {})
+
+
 def recorded_expert_version(record: dict[str, Any]) -> int:
     """The scripted expert's version (``filic.teleop.expert.EXPERT_VERSION``) a recording's demonstrations
     were made with; 1 for those from before the setting."""
@@ -110,10 +116,12 @@ def check_protocol_flags(command_noise_mm: float | None, friction_compensation: 
 def check_protocol(root: Path, record: dict[str, Any], command_noise_m: float | None,
                    friction_compensation: float | None, estimator: str | None = None,
                    expert_version: int | None = None, block_height_m: float | None = None,
-                   expert_search: str | None = None, compliance_decoupling: bool | None = None) -> None:
+                   expert_search: str | None = None, compliance_decoupling: bool | None = None,
+                   expert_overrides: dict[str, Any] | None = None) -> None:
     """FilicError when the recording ``record`` describes (one with attempts) was made with another DART command
     noise (m), inner-loop friction feed-forward, wrench estimator, scripted-expert version, block height
-    perturbation (m), expert search or compliance decoupling than given; None does not check that setting."""
+    perturbation (m), expert search, compliance decoupling or expert settings (``--expert-set``) than given; None
+    does not check that setting."""
     if not record.get("attempts"):
         return
     had_noise = float(record.get("command_noise_m") or 0.0)
@@ -144,6 +152,23 @@ def check_protocol(root: Path, record: dict[str, Any], command_noise_m: float | 
     if compliance_decoupling is not None and had_decoupling != compliance_decoupling:
         raise FilicError(f"{root} was recorded {'with' if had_decoupling else 'without'} --decouple-compliance: "
                          "pass the same to resume or reuse it, or use another folder")
+    had_overrides = recorded_expert_overrides(record)
+    if expert_overrides is not None and _json_normal(had_overrides) != _json_normal(expert_overrides):
+        raise FilicError(f"{root} was recorded with {expert_set_words(had_overrides)}, not "
+                         f"{expert_set_words(expert_overrides)}: pass the same to resume or reuse it, or use another "
+                         "folder")
+
+
+def _json_normal(value: Any) -> str:
+    return json.dumps(value, sort_keys=True)
+
+
+def expert_set_words(overrides: dict[str, Any]) -> str:
+    """``--expert-set`` items as a command line gives them ("no --expert-set" for none)."""
+    if not overrides:
+        return "no --expert-set"
+    return " ".join(f"--expert-set {k}={json.dumps(list(v) if isinstance(v, tuple) else v)}"
+                    for k, v in sorted(overrides.items()))
 
 
 def recorded_loop_friction_compensation(root: Path) -> float:

@@ -38,6 +38,7 @@ from filic.data.collection import (
     recorded_block_height,
     recorded_compliance_decoupling,
     recorded_estimator,
+    recorded_expert_overrides,
     recorded_expert_search,
     recorded_friction_compensation,
 )
@@ -104,7 +105,9 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
     check_protocol(root, record, None if command_noise_mm is None else command_noise_mm / 1000, friction_compensation,
                    estimator, block_height_m=None if block_height_mm is None else block_height_mm / 1000,
                    expert_search=expert_search, compliance_decoupling=compliance_decoupling)
+    expert_set: list[str] = []
     if record.get("attempts"):  # a resumed recording goes on as it was made
+        expert_set = [f"--expert-set={k}={json.dumps(v)}" for k, v in recorded_expert_overrides(record).items()]
         command_noise_mm = 1000 * float(record.get("command_noise_m") or 0.0)
         friction_compensation = recorded_friction_compensation(record)
         estimator = recorded_estimator(record)
@@ -119,7 +122,7 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
                   "--image-size", image_size, "--command-noise-mm", f"{noise:g}",
                   "--friction-compensation", f"{compensation:g}", "--estimator", estimator or DEFAULT_ESTIMATOR,
                   "--block-height-mm", f"{block_height_mm or 0.0:g}", "--expert-search", expert_search or "direct"]
-                 + (["--decouple-compliance"] if compliance_decoupling else []))
+                 + (["--decouple-compliance"] if compliance_decoupling else []) + expert_set)
     return load_collection(root)
 
 
@@ -165,7 +168,7 @@ def _check_trained_with(run: Path, policy_set: tuple[str, ...]) -> None:
     if not (run / "checkpoints").exists():
         return
     from filic.policy import checkpoint as ckpt
-    from filic.policy.train import parse_set
+    from filic.settings import parse_set
 
     cfg = ckpt.load_config(ckpt.resolve(run))
     for name, value in parse_set(list(policy_set)).items():
@@ -694,6 +697,10 @@ def recording_note(collection: dict[str, Any]) -> str:
         note += f"; the expert's correction a blind spiral around where it touched, {start} (beyond the paper)"
     if recorded_compliance_decoupling(collection):
         note += "; inner loop with compliance decoupling: a press does not push the tip sideways (beyond the paper)"
+    overrides = recorded_expert_overrides(collection)
+    if overrides:
+        settings = ", ".join(f"{k} = {v}" for k, v in sorted(overrides.items()))
+        note += f"; the expert's {settings} (beyond the paper)"
     if early_touch_cue(collection):
         note += "; scripted expert version 1 (its force-only touch cue fired in the air under DART)"
     return note
@@ -799,7 +806,7 @@ def main(argv: list[str]) -> int:
         from filic.control.contact_search import ContactSearchConfig
 
         ContactSearchConfig.from_mm(args.contact_search_mm)
-    from filic.policy.train import parse_set
+    from filic.settings import parse_set
 
     make_config(args.preset, **parse_set(args.set))  # unknown fields and bad values: one line, before anything
     image_size = args.image_size or ("240x320" if args.preset == "paper" else "96x128")

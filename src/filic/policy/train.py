@@ -46,6 +46,7 @@ from filic.policy.dataset import ChunkDataset, StepBatchSampler, check_features,
 from filic.policy.distributed import DistContext
 from filic.policy.ema import WeightEMA
 from filic.policy.modeling_filic import FilicModel, count_parameters
+from filic.settings import parse_set
 
 log = logging.getLogger(__name__)
 LOSS_WINDOW = 20  # final_train_loss = mean of the last LOSS_WINDOW step losses
@@ -103,22 +104,6 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
             raise FilicError(f"--image-size must be HxW, got {args.image_size!r}") from exc
         out["image_size"] = (h, w)
     out.update(parse_set(args.set))
-    return out
-
-
-def parse_set(items: list[str]) -> dict[str, Any]:
-    """``--set FIELD=JSON`` items -> {field: value} (a JSON list becomes a tuple; text that is no JSON stays
-    text); FilicError on an item without ``=``."""
-    out: dict[str, Any] = {}
-    for item in items:
-        name, sep, raw = item.partition("=")
-        if not sep:
-            raise FilicError(f"--set expects FIELD=JSON, got {item!r}")
-        try:
-            value = json.loads(raw)
-        except json.JSONDecodeError:
-            value = raw
-        out[name.strip().replace("-", "_")] = tuple(value) if isinstance(value, list) else value
     return out
 
 

@@ -84,6 +84,7 @@ class CollectJob:
     block_height_m: float = 0.0
     expert_search: str = "direct"
     compliance_decoupling: bool = False
+    expert_overrides: dict[str, Any] | None = None  # filic collect --expert-set (ExpertConfig field: value)
 
 
 _ENV: Any = None
@@ -110,15 +111,17 @@ def corrective_attempt(attempt: int) -> bool:
 
 def play_expert_episode(env: Any, obs: dict[str, Any], seed: int, corrective: bool, command_noise_m: float,
                         on_action: Callable[[dict[str, Any], np.ndarray], None] | None = None,
-                        expert_search: str = "direct") -> tuple[bool, dict[str, Any], Any]:
+                        expert_search: str = "direct",
+                        expert_overrides: dict[str, Any] | None = None) -> tuple[bool, dict[str, Any], Any]:
     """The scripted expert's episode as ``filic collect`` records it, from ``env`` just reset to ``seed`` (first
     observation ``obs``): DART noise of std ``command_noise_m`` (m, per axis) on the executed command;
     ``on_action(obs, action)`` sees each observation with the expert's command before it is executed;
-    ``expert_search`` is ``ExpertConfig.search``. Returns (success, the last step's info, the expert)."""
-    from filic.teleop.expert import ExpertConfig, ScriptedExpert
+    ``expert_search`` is ``ExpertConfig.search``, ``expert_overrides`` its other settings changed (``filic collect
+    --expert-set``). Returns (success, the last step's info, the expert)."""
+    from filic.teleop.expert import ScriptedExpert, expert_config
 
     expert = ScriptedExpert(env.task, corrective, np.random.default_rng(seed + 7_919),
-                            ExpertConfig(search=expert_search))
+                            expert_config(expert_search, expert_overrides))
     noise = np.random.default_rng(seed + 104_729)
     info: dict[str, Any] = {"hole_xy": env.task.hole_xy.copy()}
     for _ in range(env.cfg.task.max_steps):
@@ -138,7 +141,8 @@ def run_expert_attempt(job: CollectJob) -> dict[str, Any]:
     obs, info = env.reset(seed=job.seed)
     frames: list[dict[str, Any]] = []
     success, info, expert = play_expert_episode(env, obs, job.seed, job.corrective, job.command_noise_m,
-                                                lambda o, a: frames.append(recorded_frame(o, a)), job.expert_search)
+                                                lambda o, a: frames.append(recorded_frame(o, a)), job.expert_search,
+                                                job.expert_overrides)
     return {
         "attempt": job.attempt,
         "success": success,
@@ -217,7 +221,8 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
                      profile: str, estimator: str, max_attempt_factor: float = 1.5,
                      video: str | None = None, command_noise_m: float = 0.0,
                      friction_compensation: float = 0.0, block_height_m: float = 0.0,
-                     expert_search: str = "direct", compliance_decoupling: bool = False) -> dict[str, Any]:
+                     expert_search: str = "direct", compliance_decoupling: bool = False,
+                     expert_overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """Record ``episodes`` successful expert demonstrations into ``root`` (resuming if it exists).
 
     ``command_noise_m`` > 0: DART (Laskey et al. 2017). The robot executes the expert's command plus Gaussian
@@ -229,9 +234,13 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     kept in the record so that evaluation draws its trials the same way. ``expert_search``: how the expert searches
     on the face (``filic.teleop.expert.EXPERT_SEARCHES``), kept in the record. ``compliance_decoupling``: the inner
     loop runs the joint stiffness matrix with no cross terms between the TCP's forces
-    (``filic.control.impedance.decoupled_stiffness``), kept in the record."""
+    (``filic.control.impedance.decoupled_stiffness``), kept in the record. ``expert_overrides``: scripted-expert
+    settings changed from ``ExpertConfig``'s defaults (field: value, ``--expert-set``), kept in the record."""
     from filic.sim.env import EnvConfig, wrist_fovy_of_robot
-    from filic.teleop.expert import EXPERT_VERSION
+    from filic.teleop.expert import EXPERT_VERSION, expert_config
+
+    config = expert_config(expert_search, expert_overrides)  # unknown fields and bad values: one line, now
+    overrides = {k: getattr(config, k) for k in (expert_overrides or {})}
 
     t0 = time.perf_counter()
     writer = open_writer(root, image_hw, video)
@@ -241,7 +250,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     record["attempts"] = [a for a in record["attempts"] if a["saved"] is False or a["episode"] < writer.num_episodes]
     previous_seconds = float(record.get("seconds") or 0.0)
     check_protocol(root, record, command_noise_m, friction_compensation, estimator, EXPERT_VERSION, block_height_m,
-                   expert_search, compliance_decoupling)
+                   expert_search, compliance_decoupling, overrides)
     record.update(task="peg_in_hole", seed=seed, profile=profile, estimator=estimator, image_hw=list(image_hw),
                   camera_supersample=supersample, wrist_fovy_deg=fovy, video=writer.video_quality,
                   command_noise_m=command_noise_m, friction_compensation=friction_compensation,
@@ -252,6 +261,8 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
         record["expert_search"] = expert_search
     if compliance_decoupling:  # absent: the paper's joint springs (records from before the setting read the same)
         record["compliance_decoupling"] = True
+    if overrides:  # absent: ExpertConfig's defaults (records from before the setting read the same)
+        record["expert_overrides"] = {k: list(v) if isinstance(v, tuple) else v for k, v in overrides.items()}
     next_attempt = 1 + max((a["attempt"] for a in record["attempts"]), default=-1)
     max_attempts = int(np.ceil(episodes * max_attempt_factor)) + 3
     remaining = episodes - writer.num_episodes
@@ -259,7 +270,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
         writer.finalize()
         return record
     jobs = [CollectJob(a, seed + a, corrective_attempt(a), image_hw, profile, estimator, command_noise_m,
-                       friction_compensation, block_height_m, expert_search, compliance_decoupling)
+                       friction_compensation, block_height_m, expert_search, compliance_decoupling, overrides or None)
             for a in range(next_attempt, max_attempts)]
     bar = progress(range(remaining), desc="collect", total=remaining)
     bar_iter = iter(bar)
@@ -313,7 +324,8 @@ def collect_teleop(root: Path, episodes: int, device_name: str, image_hw: tuple[
     writer = open_writer(root, image_hw, video)
     record = load_collection(root)
     _check_camera_model(root, record, env.cfg.camera_supersample, env.wrist_fovy_deg)
-    check_protocol(root, record, None, friction_compensation, estimator, block_height_m=0.0, expert_search="direct")
+    check_protocol(root, record, None, friction_compensation, estimator, block_height_m=0.0, expert_search="direct",
+                   expert_overrides={})
     record["camera_supersample"] = env.cfg.camera_supersample
     record["wrist_fovy_deg"] = env.wrist_fovy_deg
     record["estimator"] = estimator
@@ -422,14 +434,23 @@ def main(argv: list[str]) -> int:
                         "has no cross terms, so that a press does not push the tip sideways (beyond the paper; "
                         "filic.control.impedance.decoupled_stiffness); training and evaluation then run the loop "
                         "the same way (scripted expert only)")
+    parser.add_argument("--expert-set", action="append", default=[], metavar="FIELD=JSON",
+                        help="a scripted-expert setting (filic.teleop.expert.ExpertConfig, repeatable), e.g. "
+                        "landing_speed=0.005 to land the peg at 5 mm/s instead of descending at 2 cm/s onto the "
+                        "face (beyond the paper); kept in the record (scripted expert only)")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         raise FilicError("--episodes must be at least 1")
     check_protocol_flags(args.command_noise_mm, args.friction_compensation, args.block_height_mm)
     if (args.command_noise_mm or args.block_height_mm or args.expert_search != "direct"
-            or args.decouple_compliance) and args.teleop:
-        raise FilicError("--command-noise-mm, --block-height-mm, --expert-search and --decouple-compliance are for "
-                         "the scripted expert only")
+            or args.decouple_compliance or args.expert_set) and args.teleop:
+        raise FilicError("--command-noise-mm, --block-height-mm, --expert-search, --expert-set and "
+                         "--decouple-compliance are for the scripted expert only")
+    from filic.settings import parse_set
+    from filic.teleop.expert import expert_config
+
+    expert_overrides = parse_set(args.expert_set, "--expert-set")
+    expert_config(args.expert_search, expert_overrides)  # unknown fields and bad values: one line, before anything
     if args.workers < 1:
         raise FilicError("--workers must be at least 1")
     from filic.estimation.estimators import METHODS
@@ -449,7 +470,7 @@ def main(argv: list[str]) -> int:
                                   args.estimator, video=args.video, command_noise_m=args.command_noise_mm / 1000,
                                   friction_compensation=args.friction_compensation,
                                   block_height_m=args.block_height_mm / 1000, expert_search=args.expert_search,
-                                  compliance_decoupling=args.decouple_compliance)
+                                  compliance_decoupling=args.decouple_compliance, expert_overrides=expert_overrides)
     size_mb = sum(p.stat().st_size for p in root.rglob("*") if p.is_file() and ".cache" not in p.parts) / 1e6
     record["dataset_size_mb"] = size_mb
     write_json(collection_path(root), record)

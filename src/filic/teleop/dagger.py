@@ -35,6 +35,7 @@ from filic.data.collection import (
     load_collection,
     recorded_block_height,
     recorded_estimator,
+    recorded_expert_overrides,
     recorded_expert_search,
     recorded_expert_version,
     recorded_friction_compensation,
@@ -62,13 +63,14 @@ class RolloutJob:
     friction_compensation: float = 0.0
     action_steps: int = DEFAULT_ACTION_STEPS  # targets of each chunk executed open loop, as `filic eval` does
     expert_search: str = "direct"  # the labelling expert searches as the demonstrations' expert did
+    expert_overrides: dict[str, Any] | None = None  # and has the demonstrations' expert's settings
 
 
 def run_relabelled_rollout(job: RolloutJob) -> dict[str, Any]:
     """The policy drives one seeded episode; every frame's ``action`` is the expert's label for that state."""
     from filic.eval.rollout import worker_setup
     from filic.teleop.collect import recorded_frame
-    from filic.teleop.expert import ExpertConfig, ScriptedExpert
+    from filic.teleop.expert import ScriptedExpert, expert_config
 
     # executed as `filic eval` executes it (chunk execution, no ensembling), rendered as the demonstrations were
     policy, env = worker_setup(job.checkpoint, job.profile, job.backend, False, job.image_hw, job.estimator,
@@ -76,7 +78,7 @@ def run_relabelled_rollout(job: RolloutJob) -> dict[str, Any]:
     obs, info = env.reset(seed=job.seed)
     policy.reset()
     expert = ScriptedExpert(env.task, corrective=False, rng=np.random.default_rng(job.seed + 7_919),
-                            config=ExpertConfig(search=job.expert_search))
+                            config=expert_config(job.expert_search, job.expert_overrides))
     frames = []
     success = False
     label_gap = []
@@ -202,7 +204,8 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     if done < episodes:
         compensation = recorded_friction_compensation(record)
         jobs = [RolloutJob(str(checkpoint), i, first_seed + i, profile, backend, image_hw, estimator, compensation,
-                           action_steps, recorded_expert_search(record)) for i in range(done, episodes)]
+                           action_steps, recorded_expert_search(record), recorded_expert_overrides(record) or None)
+                for i in range(done, episodes)]
         bar = progress(pool_results(run_relabelled_rollout, jobs, workers), desc="dagger", total=len(jobs))
         try:
             for result in bar:

@@ -7,7 +7,11 @@ Strategy (the expert knows the true hole position, the way a person sees it, but
    then align: keep sinking slowly (5 mm/s) until the peg is over the aim point (0.2 mm) or 0.4 s passed. The
    command never stands still above the block: a demonstrator that stops there teaches a policy that sees its
    own motion (the joint torque holds the command's lead) to stay stopped, a fixed point it never leaves;
-2. descend at 2 cm/s. Single-shot episodes aim at the hole (within 0.3 mm) and go straight in;
+2. descend at 2 cm/s. Single-shot episodes aim at the hole (within 0.3 mm) and go straight in. With
+   ``ExpertConfig(landing_speed=...)`` (``filic collect --expert-set landing_speed=0.005``, beyond the paper) the
+   command slows to that speed over the last ``landing_height_m`` above the face and 1 mm below it (the tip lags
+   the command), so that the peg lands gently; the impact of a landing at 2 cm/s is the largest force of most
+   trials (``filic.eval.landing``);
 3. touch (corrective episodes aim 0.6-4 mm off in a random direction, beyond the 0.5 mm clearance): the peg lands
    on the block's top face. The expert notices it from the estimated contact force (-f_z above 4 N, robot
    pushing down) while it sees the peg at the face (tip within 1 mm above it), or from the tip no longer following
@@ -38,7 +42,8 @@ that leads the peg by more than 4 mm on the face is pulled back.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 
@@ -74,6 +79,53 @@ class ExpertConfig:
     corrective_aim_error_m: tuple[float, float] = (0.0006, 0.004)
     wobble_m_s: float = 0.002
     search: str = "direct"  # one of EXPERT_SEARCHES
+    landing_speed: float | None = None  # None: the whole descent at descend_speed
+    landing_height_m: float = 0.003  # the landing speed holds from this far above the face to 1 mm below it
+
+    def __post_init__(self) -> None:
+        if self.search not in EXPERT_SEARCHES:
+            raise FilicError(f"the expert's search must be one of {', '.join(EXPERT_SEARCHES)}, not {self.search!r}")
+        speeds = (self.approach_speed, self.descend_speed, self.search_speed, self.insert_speed, self.align_speed)
+        if not all(np.isfinite(v) and v > 0 for v in speeds):
+            raise FilicError("the expert's speeds must be positive (m/s)")
+        if self.landing_speed is not None and not 0.0 < self.landing_speed <= self.descend_speed:
+            raise FilicError(f"the expert's landing_speed must be in (0, descend_speed = {self.descend_speed:g}] m/s, "
+                             f"got {self.landing_speed:g}")
+        if not 0.0 <= self.landing_height_m <= self.hover_m:
+            raise FilicError(f"the expert's landing_height_m must be in [0, hover_m = {self.hover_m:g}] m, "
+                             f"got {self.landing_height_m:g}")
+
+    def descent_speed_at(self, target_z: float, face_z: float) -> float:
+        """The descent's command speed (m/s) with the command at height ``target_z`` over a face at ``face_z``."""
+        if self.landing_speed is not None and face_z - 0.001 < target_z <= face_z + self.landing_height_m:
+            return self.landing_speed
+        return self.descend_speed
+
+
+def expert_config(search: str = "direct", overrides: dict[str, Any] | None = None) -> ExpertConfig:
+    """``ExpertConfig`` with ``search`` and the recording's ``overrides`` (``filic collect --expert-set``, field:
+    value); FilicError on an unknown field or a value of the wrong kind."""
+    settable = [f.name for f in fields(ExpertConfig) if f.name != "search"]
+    values: dict[str, Any] = {}
+    for name, value in (overrides or {}).items():
+        if name == "search":
+            raise FilicError("the expert's search is --expert-search, not --expert-set")
+        if name not in settable:
+            raise FilicError(f"the expert has no setting {name!r} (known: {', '.join(settable)})")
+        default = getattr(ExpertConfig(), name)
+        if isinstance(default, tuple):
+            if not (isinstance(value, (list, tuple)) and len(value) == len(default) and all(map(_is_number, value))):
+                raise FilicError(f"the expert's {name} takes a list of {len(default)} numbers, got {value!r}")
+            values[name] = tuple(float(v) for v in value)
+        else:
+            if not _is_number(value):
+                raise FilicError(f"the expert's {name} takes a number, got {value!r}")
+            values[name] = float(value)
+    return ExpertConfig(search=search, **values)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and bool(np.isfinite(value))
 
 
 class ScriptedExpert:
@@ -81,8 +133,6 @@ class ScriptedExpert:
 
     def __init__(self, task: PegInHoleTask, corrective: bool, rng: np.random.Generator,
                  config: ExpertConfig = ExpertConfig()) -> None:
-        if config.search not in EXPERT_SEARCHES:
-            raise FilicError(f"the expert's search must be one of {', '.join(EXPERT_SEARCHES)}, not {config.search!r}")
         self.task, self.cfg, self.rng = task, config, rng
         self.corrective = corrective
         angle = rng.uniform(0.0, 2 * np.pi)
@@ -213,7 +263,7 @@ class ScriptedExpert:
                 self.phase = "descend"
         elif self.phase == "descend":
             goal = np.array([*aim, self.task.hole_bottom[2] - 0.002])
-            self._move_towards(goal, cfg.descend_speed)
+            self._move_towards(goal, cfg.descent_speed_at(float(self.target[2]), self.task.block_top))
             lag = self.target[2] - tip[2]
             self._stalled = self._stalled + 1 if lag < -0.006 else 0
             at_face = tip[2] < self.task.block_top + cfg.touch_height_m
