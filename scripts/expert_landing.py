@@ -4,9 +4,9 @@
 
 Plays the expert as ``filic collect`` does (decoupled stiffness, friction feed-forward 1, no cameras) on seeds
 0..N-1 for four settings: DART 1.5 mm or none, times the default descent or ``--landing-speed`` (m/s) over the
-last mm. Prints medians over the episodes that land of the landing speed (mm/s), the landing's largest 0.5 ms
-force (N) and the trial's largest (N); the episodes that land, the steps taken (median) and the insertions
-(``filic.eval.landing`` definitions, plant truth).
+last 3 mm above the face. Prints medians over the episodes that land of the landing speed (mm/s), the
+landing's largest 0.5 ms force (N) and the trial's largest (N); the episodes that land, the steps taken (median)
+and the insertions (``filic.eval.landing`` definitions, plant truth).
 """
 
 from __future__ import annotations
@@ -22,34 +22,35 @@ from filic.teleop.collect import corrective_attempt, play_expert_episode
 
 
 class _Traced:
-    """``env`` with every step's largest physics-step force (N) kept."""
+    """``env`` with each frame's EE height (m), 40 ms mean true |F| (N) and largest 0.5 ms |F| (N) kept, from the
+    observation ``obs`` it was just reset to (``filic.eval.landing.landing``'s inputs)."""
 
-    def __init__(self, env: PegInHoleEnv) -> None:
-        self.env, self.step_peaks = env, [0.0]
+    def __init__(self, env: PegInHoleEnv, obs: dict[str, Any]) -> None:
+        self.env = env
+        self.heights: list[float] = []
+        self.forces: list[float] = []
+        self.step_peaks = [0.0]
+        self._keep(obs)
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self.env, name)
 
+    def _keep(self, obs: dict[str, Any]) -> None:
+        self.heights.append(float(obs["observation.state"][2]))
+        self.forces.append(float(np.linalg.norm(obs["observation.wrench_true"][:3])))
+
     def step(self, action: np.ndarray) -> Any:
         out = self.env.step(action)
+        self._keep(out[0])
         self.step_peaks.append(float(out[4].get("true_force_peak_n") or 0.0))
         return out
 
 
 def episode(env: PegInHoleEnv, seed: int, dart_m: float, search: str, overrides: dict[str, Any]) -> dict[str, Any]:
     obs, _ = env.reset(seed=seed)
-    traced = _Traced(env)
-    heights, forces = [float(obs["observation.state"][2])], [float(np.linalg.norm(obs["observation.wrench_true"][:3]))]
-
-    def keep(o: dict[str, Any], _action: np.ndarray) -> None:
-        if len(traced.step_peaks) > len(heights):  # the observation after a step
-            heights.append(float(o["observation.state"][2]))
-            forces.append(float(np.linalg.norm(o["observation.wrench_true"][:3])))
-
-    success, _, _ = play_expert_episode(traced, obs, seed, corrective_attempt(seed), dart_m, keep, search,
-                                           overrides)
-    n = min(len(heights), len(traced.step_peaks))
-    landed = landing(heights[:n], forces[:n], traced.step_peaks[:n])
+    traced = _Traced(env, obs)
+    success, _, _ = play_expert_episode(traced, obs, seed, corrective_attempt(seed), dart_m, None, search, overrides)
+    landed = landing(traced.heights, traced.forces, traced.step_peaks)
     return {"success": success, "steps": len(traced.step_peaks) - 1, "speed": landed["speed_mm_s"],
             "landing_peak": landed["peak_n"], "peak": max(traced.step_peaks)}
 
