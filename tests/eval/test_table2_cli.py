@@ -46,6 +46,15 @@ def test_table2_with_two_seeds_trains_each_variant_twice_and_pools(tmp_path: Pat
     assert json.loads((out / "eval_search" / "pos_jt_seed1" / "metrics.json").read_text())["contact_search_mm"] == 1.5
     report = (out / "report.md").read_text()
     assert "with the contact search (1.5 mm, beyond the paper)" in report and "comparison, with the search" in report
+    # again with a drawn latent: evaluated apart (OUT/eval_latent_episode), the z = 0 evaluations kept
+    zero = (out / "eval" / "pos" / "metrics.json").read_text()
+    assert cli_main([*argv, "--latent", "episode"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["latent"] == "episode" and m["invocations"][2]["stages"]["train"] < 60
+    drawn = json.loads((out / "eval_latent_episode" / "pos_ef_seed1" / "metrics.json").read_text())
+    assert drawn["latent"] == "episode"
+    assert (out / "eval" / "pos" / "metrics.json").read_text() == zero
+    assert "the CVAE latent drawn once per trial from the prior" in (out / "report.md").read_text()
 
 
 def test_table2_rejects_zero_seeds(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -127,7 +127,7 @@ def test_pos_variant_graph_has_no_cue_input(tmp_path: Path) -> None:
     model = FilicModel(make_config("cpu", "pos", **TINY)).eval()
     path = export_onnx(model, tmp_path / "pos.onnx")
     names = [i.name for i in onnx.load(str(path)).graph.input]
-    assert names == ["images", "state"]
+    assert names == ["images", "state", "latent"]
 
 
 def test_relative_actions_train_serve_and_export(tiny_dataset: Path, tmp_path: Path) -> None:
@@ -252,3 +252,35 @@ def _onnx_serves_as_torch(run: Path, obs: list[dict[str, Any]], input_name: str)
         torch_policy.act(o)
         np.testing.assert_allclose(onnx_policy.predict_chunk(o), torch_policy.predict_chunk(o), atol=1e-5)
     assert input_name in [i.name for i in onnx.load(str(onnx_policy._run.path)).graph.input]
+
+
+def test_latent_episode_draws_once_per_episode_and_exports(tiny_dataset: Path, tmp_path: Path) -> None:
+    """``latent="episode"``: ``reset(seed)`` draws z from N(0, I), the same for the same seed, kept for every tick
+    of the episode and fed to the decoder (the chunk differs from z = 0's); ``zero`` feeds zeros whatever the seed;
+    torch and ONNX agree on a drawn z; an unknown mode is refused."""
+    run = tmp_path / "latent"
+    args = ["--dataset", str(tiny_dataset), "--out", str(run), "--steps", "3", "--val-every", "0",
+            *tiny_set_args(), "--set", "kl_weight=0.001"]
+    assert train.main(args) == 0
+    obs = _episode_obs(tiny_dataset)[:4]
+    zero = FilicPolicy.load(run, backend="torch", ensemble=False)
+    zero.reset(seed=3)
+    assert np.all(zero.inputs(obs[0])["latent"] == 0.0)
+    drawn = FilicPolicy.load(run, backend="torch", ensemble=False, latent="episode")
+    drawn.reset(seed=3)
+    z = drawn.inputs(obs[0])["latent"].copy()
+    assert z.shape == (1, drawn.config.latent_dim) and np.std(z) > 0.3
+    for o in obs:
+        drawn.act(o)
+    np.testing.assert_array_equal(drawn.inputs(obs[3])["latent"], z)  # one z for the whole episode
+    assert not np.allclose(drawn.predict_chunk(obs[0]), zero.predict_chunk(obs[0]), atol=1e-6)
+    drawn.reset(seed=4)
+    assert not np.allclose(drawn.inputs(obs[0])["latent"], z)
+    drawn.reset(seed=3)
+    np.testing.assert_array_equal(drawn.inputs(obs[0])["latent"], z)
+    onnx_policy = FilicPolicy.load(run, backend="onnx", ensemble=False, latent="episode")
+    onnx_policy.reset(seed=3)
+    np.testing.assert_allclose(onnx_policy.predict_chunk(obs[1]), drawn.predict_chunk(obs[1]), atol=1e-5)
+    assert "latent" in [i.name for i in onnx.load(str(onnx_policy._run.path)).graph.input]
+    with pytest.raises(FilicError, match="unknown latent mode"):
+        FilicPolicy.load(run, backend="torch", latent="sampled")

@@ -2,7 +2,9 @@
 
 Policy (25 Hz) -> EE target -> IK -> impedance at 2 kHz -> plant. Trial i always uses the
 environment seed ``seed + i`` (hole perturbation), the same for every checkpoint and whatever the number of
-worker processes; the policy is deterministic (z = 0, eval mode, one torch thread per worker).
+worker processes; the policy is deterministic (eval mode, one torch thread per worker; its CVAE latent z = 0, or
+with ``--latent episode`` one draw from the prior per trial, seeded by the trial's seed, so the same for every
+checkpoint).
 Per trial: success, time to insert (s), peak true contact force (N, plant truth: the largest at any 0.5 ms
 physics step, and the largest 40 ms mean), and the landing (``filic.eval.landing``: the tip's speed before first
 contact, mm/s, and the impact's 0.5 ms peak, N). Failed trials are kept as
@@ -47,6 +49,7 @@ from filic.eval.failures import failure_summary
 from filic.eval.landing import landing, landing_summary
 from filic.eval.stats import wilson_interval
 from filic.outputs import prepare_out, progress, summary, write_metrics
+from filic.policy.configuration_filic import LATENT_MODES
 
 EVAL_SEED = 100_000
 EXECUTION_MODES = ("chunk", "ensemble")
@@ -71,6 +74,7 @@ class TrialJob:
     action_steps: int = DEFAULT_ACTION_STEPS  # chunk execution: targets executed open loop per forward pass
     estimator: str | None = None  # None: the wrench estimator the policy's demonstrations were recorded with
     contact_search_m: float = 0.0  # > 0: the contact search's start radius (m; filic.control.contact_search)
+    latent: str = "zero"  # the CVAE latent: "zero" (ACT) or "episode" (a draw from the prior per trial)
 
 
 _CACHE: dict[str, Any] = {}
@@ -88,7 +92,7 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
                   image_hw: tuple[int, int] | None = None,
                   estimator: str | None = None,
                   friction_compensation: float | None = None,
-                  action_steps: int | None = None) -> tuple[Any, Any]:
+                  action_steps: int | None = None, latent: str = "zero") -> tuple[Any, Any]:
     """The policy and its environment, cached per worker process. ``image_hw``: render at this size (a
     recording's, for ``filic dagger``) instead of the policy's input size; the policy resizes either way.
     ``friction_compensation``: the inner loop's Coulomb feed-forward (``filic.control.friction_compensation``);
@@ -98,7 +102,8 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
 
     torch.set_num_threads(1)
     action_steps = resolve_action_steps(ensemble, action_steps)
-    key = f"{checkpoint}|{profile}|{backend}|{ensemble}|{image_hw}|{estimator}|{friction_compensation}|{action_steps}"
+    key = (f"{checkpoint}|{profile}|{backend}|{ensemble}|{image_hw}|{estimator}|{friction_compensation}|{action_steps}"
+           f"|{latent}")
     if _CACHE.get("key") != key:
         from filic.policy.inference import FilicPolicy
         from filic.sim.env import EnvConfig, PegInHoleEnv
@@ -107,7 +112,8 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
         if _CACHE.get("env") is not None:  # close its renderer on this thread; left to the GC it may be freed
             _CACHE.pop("env").close()     # on another, where its GL context cannot be made current
 
-        policy = FilicPolicy.load(checkpoint, backend=backend, ensemble=ensemble, action_steps=action_steps)
+        policy = FilicPolicy.load(checkpoint, backend=backend, ensemble=ensemble, action_steps=action_steps,
+                                  latent=latent)
         height, width = image_hw or policy.config.image_size
         # render as the training data was rendered (checkpoints from before the settings saw point sampling and a
         # 75 deg wrist camera)
@@ -131,9 +137,9 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     """One seeded evaluation episode."""
     policy, env = worker_setup(job.checkpoint, job.profile, job.backend, job.ensemble,
                                estimator=job.estimator, friction_compensation=job.friction_compensation,
-                               action_steps=job.action_steps)
+                               action_steps=job.action_steps, latent=job.latent)
     obs, _ = env.reset(seed=job.seed)
-    policy.reset()
+    policy.reset(seed=job.seed)
     strip: list[np.ndarray] = []
     info: dict[str, Any] = {"success": False}
     steps = 0
@@ -259,13 +265,14 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
              profile: str = "default", backend: str = "auto", max_strips: int = 10,
              execution: str = "chunk", trace_trials: tuple[int, ...] = (),
              friction_compensation: float | None = None, action_steps: int | None = None,
-             estimator: str | None = None, contact_search_m: float = 0.0) -> dict[str, Any]:
+             estimator: str | None = None, contact_search_m: float = 0.0, latent: str = "zero") -> dict[str, Any]:
     """Run ``trials`` seeded trials (in ``workers`` processes); writes failures (and ``OUT/traces/`` of the
     trials in ``trace_trials``) and returns the metrics. ``friction_compensation``, ``estimator`` None: as
     recorded. ``contact_search_m`` > 0: the targets follow a spiral of this start radius (m) while the tool is
     pressed and stuck (``filic.control.contact_search``; 0: the policy's targets as they are).
     ``action_steps``: with ``chunk`` execution, the chunk's targets executed open loop per forward pass (None:
-    ``DEFAULT_ACTION_STEPS``; temporal ensembling takes only 1)."""
+    ``DEFAULT_ACTION_STEPS``; temporal ensembling takes only 1). ``latent``: the CVAE's z, ``zero`` (ACT) or
+    ``episode`` (one draw from the prior per trial, seeded by the trial's seed; ``FilicPolicy``)."""
     checkpoint = str(checkpoint)
     from filic.policy.inference import FilicPolicy
 
@@ -274,7 +281,7 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
     ensemble = execution == "ensemble"
     action_steps = resolve_action_steps(ensemble, action_steps)
     # clear errors now (a bad checkpoint, action steps outside the chunk), and the ONNX export cached once
-    loaded = FilicPolicy.load(checkpoint, backend=backend, ensemble=ensemble, action_steps=action_steps)
+    loaded = FilicPolicy.load(checkpoint, backend=backend, ensemble=ensemble, action_steps=action_steps, latent=latent)
     if friction_compensation is None:
         friction_compensation = recorded_friction_compensation(loaded.config.extra)
     if not 0.0 <= friction_compensation <= 1.0:
@@ -290,7 +297,7 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         raise FilicError(f"trial {bad[0]} cannot be traced: the trials are 0..{trials - 1}")
     jobs = [TrialJob(checkpoint, i, seed + i, profile, backend, ensemble, trace=i in trace_trials,
                      friction_compensation=friction_compensation, action_steps=action_steps, estimator=estimator,
-                     contact_search_m=contact_search_m)
+                     contact_search_m=contact_search_m, latent=latent)
             for i in range(trials)]
     t0 = time.perf_counter()
     results: list[dict[str, Any]] = []
@@ -329,6 +336,7 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         "execution": execution,
         "action_steps": action_steps,
         "contact_search_mm": 1000 * contact_search_m,
+        "latent": latent,
         "seconds": time.perf_counter() - t0,
         "per_trial": results,
     }
@@ -361,6 +369,10 @@ def main(argv: list[str]) -> int:
                              "by MM a turn up to 3 MM, one turn a second) while the estimated press is 3 N or more and "
                              "the tip does not go down (filic.control.contact_search); default 0: the policy's "
                              "targets as they are")
+    parser.add_argument("--latent", default="zero", choices=LATENT_MODES,
+                        help="the CVAE latent: zero (ACT's inference, default) or episode (beyond the paper: one draw "
+                             "from the prior N(0, I) per trial, seeded by its seed; for policies trained with a small "
+                             "kl_weight, whose latent carries the demonstrations' choices)")
     parser.add_argument("--trace", default="", metavar="TRIALS",
                         help="comma-separated trial numbers (e.g. 0,3) whose per-tick state, command and wrench "
                              "go to OUT/traces/trace_XXX.csv and .png")
@@ -377,7 +389,7 @@ def main(argv: list[str]) -> int:
     metrics = evaluate(args.checkpoint, args.trials, out, args.workers, args.seed, args.profile, args.backend,
                        execution=args.execution, trace_trials=trace_trials,
                        friction_compensation=args.friction_compensation, action_steps=args.action_steps,
-                       estimator=args.estimator, contact_search_m=args.contact_search_mm / 1000)
+                       estimator=args.estimator, contact_search_m=args.contact_search_mm / 1000, latent=args.latent)
     write_metrics(out, metrics)
     lo, hi = metrics["ci95"]
     ended = ", ".join(f"{n} {o}" for o, n in metrics["failures"]["counts"].items() if n)

@@ -48,7 +48,7 @@ from filic.eval.landing import demonstration_landings
 from filic.eval.rollout import DEFAULT_ACTION_STEPS
 from filic.eval.stats import compare_rates
 from filic.outputs import prepare_out, summary, write_json, write_metrics
-from filic.policy.configuration_filic import make_config
+from filic.policy.configuration_filic import LATENT_MODES, make_config
 from filic.teleop.expert import EXPERT_SEARCHES
 
 VARIANTS = ("pos", "pos_jt", "pos_ef")
@@ -207,9 +207,10 @@ def _with_ema(run: Path, metrics: dict[str, Any]) -> dict[str, Any]:
 
 
 def ensure_eval(run: Path, out: Path, trials: int, workers: int, execution: str = "chunk",
-                action_steps: int = DEFAULT_ACTION_STEPS, contact_search_m: float = 0.0) -> dict[str, Any]:
-    """Evaluate one run on the shared seeded trials (or reuse a finished evaluation of the same execution and
-    contact search)."""
+                action_steps: int = DEFAULT_ACTION_STEPS, contact_search_m: float = 0.0,
+                latent: str = "zero") -> dict[str, Any]:
+    """Evaluate one run on the shared seeded trials (or reuse a finished evaluation of the same execution,
+    contact search and latent)."""
     from filic.eval.rollout import evaluate
 
     metrics_path = out / "metrics.json"
@@ -217,11 +218,12 @@ def ensure_eval(run: Path, out: Path, trials: int, workers: int, execution: str 
         done = json.loads(metrics_path.read_text())
         if (done.get("trials") == trials and done.get("execution", "chunk") == execution
                 and done.get("action_steps", 1) == action_steps
-                and done.get("contact_search_mm", 0.0) == 1000 * contact_search_m):
+                and done.get("contact_search_mm", 0.0) == 1000 * contact_search_m
+                and done.get("latent", "zero") == latent):
             return done
     prepare_out(out)
     metrics = evaluate(run, trials, out, workers=workers, execution=execution, action_steps=action_steps,
-                       contact_search_m=contact_search_m)
+                       contact_search_m=contact_search_m, latent=latent)
     write_metrics(out, metrics)
     return metrics
 
@@ -542,7 +544,8 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                estimator: str | None = None, train_jobs: int | None = None,
                train_threads: int | None = None, block_height_mm: float | None = None,
                contact_search_mm: float = 0.0, expert_search: str | None = None,
-               policy_set: tuple[str, ...] = (), compliance_decoupling: bool | None = None) -> dict[str, Any]:
+               policy_set: tuple[str, ...] = (), compliance_decoupling: bool | None = None,
+               latent: str = "zero") -> dict[str, Any]:
     t0 = time.perf_counter()
     previous = _previous_invocations(out / "metrics.json")
     _check_policy_set(out, policy_set)
@@ -567,22 +570,23 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
     runs = timed("train", ensure_runs, data_root, out / "runs", specs, preset, steps, jobs, train_threads,
                  policy_set)
     results, ensembled = {}, {}
+    ev = "eval" if latent == "zero" else f"eval_latent_{latent}"  # each latent's evaluations kept apart
     for v in VARIANTS:
         names = [v + seed_suffix(k) for k in range(seeds)]
-        evals = [timed(f"eval {n}", ensure_eval, out / "runs" / n, out / "eval" / n, trials, workers, "chunk",
-                       action_steps) for n in names]
+        evals = [timed(f"eval {n}", ensure_eval, out / "runs" / n, out / ev / n, trials, workers, "chunk",
+                       action_steps, 0.0, latent) for n in names]
         results[v] = pool_evaluations(evals)
         if ensemble_too:
-            evals = [timed(f"eval {n} (ensembling)", ensure_eval, out / "runs" / n, out / "eval_ensemble" / n,
-                           trials, workers, "ensemble", 1) for n in names]
+            evals = [timed(f"eval {n} (ensembling)", ensure_eval, out / "runs" / n, out / f"{ev}_ensemble" / n,
+                           trials, workers, "ensemble", 1, 0.0, latent) for n in names]
             ensembled[v] = pool_evaluations(evals)
     searched: dict[str, Any] | None = None
     if contact_search_mm > 0:
         searched = {"amplitude_mm": contact_search_mm, "results": {}}
         for v in VARIANTS:
             names = [v + seed_suffix(k) for k in range(seeds)]
-            evals = [timed(f"eval {n} (contact search)", ensure_eval, out / "runs" / n, out / "eval_search" / n,
-                           trials, workers, "chunk", action_steps, contact_search_mm / 1000) for n in names]
+            evals = [timed(f"eval {n} (contact search)", ensure_eval, out / "runs" / n, out / f"{ev}_search" / n,
+                           trials, workers, "chunk", action_steps, contact_search_mm / 1000, latent) for n in names]
             searched["results"][v] = pool_evaluations(evals)
         searched["comparisons"] = _comparisons(searched["results"])
     comparisons = _comparisons(results)
@@ -620,7 +624,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
               f"`{preset}`, {trials} seeded trials "
               f"per training (the same trial seeds for every variant), identical seeds and hyperparameters, "
               f"{seeds} training seed(s) per variant{' (trials pooled over the seeds)' if seeds > 1 else ''}; "
-              f"in the trials {_execution_words(action_steps)}"
+              f"in the trials {_execution_words(action_steps)}{_latent_words(latent)}"
               f"{f', plus one DAgger round of {dagger_episodes} relabelled rollouts per training' if dagger else ''}; "
               f"{_training_words(jobs, train_threads)}{_policy_set_words(policy_set)}. "
               f"Wall time of this invocation: {seconds / 60:.1f} min (minutes per stage: {ran}; stages already "
@@ -634,7 +638,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                                "invocations": invocations, "cue_leakage_r2": leak,
                                "cue_leakage_search_r2": leak_search,
                                "demonstration_landing_speed_mm_s": demo_landing,
-                               "paper": PAPER, "execution": "chunk", "action_steps": action_steps,
+                               "paper": PAPER, "execution": "chunk", "action_steps": action_steps, "latent": latent,
                                "with_temporal_ensembling": ensembled, "with_contact_search": searched,
                                "train_jobs": jobs,
                                "train_threads": train_threads, "policy_set": list(policy_set),
@@ -665,6 +669,13 @@ def _execution_words(action_steps: int) -> str:
         return "every tick executes the first action of the newest chunk"
     return (f"each forward pass's first {action_steps} actions are executed open loop "
             f"(the policy runs every {action_steps} ticks)")
+
+
+def _latent_words(latent: str) -> str:
+    if latent == "zero":
+        return ""
+    return (", the CVAE latent drawn once per trial from the prior N(0, I), seeded by the trial's seed (`--latent "
+            "episode`, beyond the paper; ACT's z = 0 otherwise)")
 
 
 def recording_words(collection: dict[str, Any]) -> str:
@@ -789,6 +800,10 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=JSON",
                         help="a policy config field for every training (filic train --set, repeatable), e.g. "
                              "motion_ticks=5; named in the report; an OUT trained otherwise is refused")
+    parser.add_argument("--latent", default="zero", choices=LATENT_MODES,
+                        help="the CVAE latent in every evaluation: zero (ACT's inference, default; OUT/eval) or "
+                             "episode (beyond the paper: one draw from the prior per trial, as filic eval --latent; "
+                             "OUT/eval_latent_episode); the recording and trainings in OUT are reused")
     parser.add_argument("--no-ensemble-eval", action="store_true",
                         help="skip the second evaluation with ACT's temporal ensembling")
     args = parser.parse_args(argv)
@@ -816,7 +831,7 @@ def main(argv: list[str]) -> int:
                    args.seeds, args.dagger_episodes, args.action_steps, args.command_noise_mm,
                    args.friction_compensation, args.estimator, args.train_jobs, args.train_threads,
                    args.block_height_mm, args.contact_search_mm, args.expert_search, tuple(args.set),
-                   args.decouple_compliance)
+                   args.decouple_compliance, args.latent)
     after = ""
     if m["dagger"]:
         after = "; after DAgger " + ", ".join(f"{v} {100 * m['dagger']['results'][v]['success_rate']:.0f}%"

@@ -45,6 +45,8 @@ VARIANT_CUE_KEYS: dict[str, str | None] = {
     "pos_ef": "observation.wrench",
 }
 PRESETS = ("paper", "cpu")
+# the CVAE latent at inference (``FilicPolicy``): "zero" is ACT's z = 0, "episode" one draw from the prior per episode
+LATENT_MODES = ("zero", "episode")
 CONFIG_VERSION = 1
 
 DEFAULT_CAMERAS = ("observation.images.eye_arm", "observation.images.eye_side")

@@ -1,7 +1,9 @@
-"""ONNX export of the inference graph (z = 0, no CVAE encoder) and optional int8 dynamic quantisation.
+"""ONNX export of the inference graph (no CVAE encoder) and optional int8 dynamic quantisation.
 
 Graph inputs: ``images`` uint8 (B, n, 3, H, W) at the policy's size, ``state`` float32 (B, S) raw, for the
-cue variants ``cue`` float32 (B, C) raw, and with ``motion_ticks`` ``motion`` float32 (B, S) (m). Output:
+cue variants ``cue`` float32 (B, C) raw, with ``motion_ticks`` ``motion`` float32 (B, S) (m), with
+``episode_time`` ``time`` float32 (B, 1) (s), and ``latent`` float32 (B, latent_dim), the CVAE's z (zeros for
+ACT's inference). Output:
 ``actions`` float32 (B, k, A), de-normalised (EE target position in m for the peg task). Normalisation is
 inside the graph, so a runtime only stacks camera frames.
 """
@@ -24,6 +26,7 @@ from filic.policy.modeling_filic import FilicModel
 
 log = logging.getLogger(__name__)
 OPSET = 17
+GRAPH_VERSION = 2  # part of the cache fingerprint: 2 added the ``latent`` input
 
 
 class InferenceGraph(nn.Module):
@@ -34,7 +37,7 @@ class InferenceGraph(nn.Module):
         self.model = model
 
     def forward(self, images: torch.Tensor, state: torch.Tensor, *rest: torch.Tensor) -> torch.Tensor:
-        """``rest``: the further inputs in ``input_names`` order (cue, motion, time, where the model has them)."""
+        """``rest``: the further inputs in ``input_names`` order (cue, motion, time where it reads them; latent)."""
         batch = {"images": images, "state": state, **dict(zip(input_names(self.model)[2:], rest, strict=True))}
         out = self.model(batch, use_posterior=False).actions
         return self.model.denormalize_actions(out, batch)
@@ -48,14 +51,14 @@ def example_inputs(model: FilicModel, batch: int = 1) -> tuple[torch.Tensor, ...
     cue = (torch.zeros(batch, cfg.cue_dim),) if model.has_cue else ()
     motion = (torch.zeros(batch, cfg.state_dim),) if model.motion_proj is not None else ()
     time = (torch.zeros(batch, 1),) if model.time_proj is not None else ()
-    return images, state, *cue, *motion, *time
+    return images, state, *cue, *motion, *time, torch.zeros(batch, cfg.latent_dim)
 
 
 def input_names(model: FilicModel) -> list[str]:
-    """The graph's inputs in order: images, state, then cue, motion and time where the model reads them."""
+    """The graph's inputs in order: images, state, then cue, motion and time where the model reads them, latent."""
     cue = ["cue"] if model.has_cue else []
     motion = ["motion"] if model.motion_proj is not None else []
-    return ["images", "state", *cue, *motion, *(["time"] if model.time_proj is not None else [])]
+    return ["images", "state", *cue, *motion, *(["time"] if model.time_proj is not None else []), "latent"]
 
 
 def export_onnx(model: FilicModel, path: str | os.PathLike[str]) -> Path:
@@ -93,7 +96,7 @@ def quantize_onnx(src: Path, dst: Path) -> Path:
 
 
 def _fingerprint(model: FilicModel) -> str:
-    h = hashlib.sha256(model.config.to_json().encode())
+    h = hashlib.sha256(f"graph {GRAPH_VERSION}".encode() + model.config.to_json().encode())
     for name, tensor in sorted(model.state_dict().items()):
         h.update(name.encode())
         h.update(tensor.detach().cpu().contiguous().numpy().tobytes()[:4096])

@@ -1,8 +1,14 @@
 """Running a trained FILIC policy at 25 Hz: ``FilicPolicy.load(run_or_checkpoint)``, ``reset()``, ``act(obs)``.
 
 One tick = validate and stack the observation (camera frames uint8 (H, W, 3), resized if the camera differs
-from the policy's size), one forward pass at batch 1 with z = 0, temporal ensembling of the chunk -> the next
-EE target (A,), same units and frame as the dataset's ``action`` (EE position in m, robot base frame).
+from the policy's size), one forward pass at batch 1, temporal ensembling of the chunk -> the next EE target
+(A,), same units and frame as the dataset's ``action`` (EE position in m, robot base frame).
+
+The CVAE latent (``latent``): ``zero`` is ACT's inference, z = 0, the prior's mean, every tick; ``episode``
+(beyond the paper) draws z once per episode from the prior N(0, I) (``reset(seed)``) and keeps it, so that a
+policy whose demonstrations choose among several ways (a blind search's first direction) commits to one of them
+rather than averaging them. It only matters where training kept the latent in use (a small ``kl_weight``: at
+ACT's 10 the KL falls to ~1e-5 nats within 30 steps here and the decoder ignores z).
 
 Backends: ``torch`` (fp32, or ``precision="bf16"``: body cast to bfloat16 with channels-last convolutions,
 normalisers and action head kept float32; fast on AMX / AVX512-BF16 CPUs; the model passed in is converted;
@@ -27,7 +33,7 @@ import torch
 
 from filic.errors import FilicError
 from filic.policy import checkpoint as ckpt
-from filic.policy.configuration_filic import FilicConfig
+from filic.policy.configuration_filic import LATENT_MODES, FilicConfig
 from filic.policy.dataset import check_features
 from filic.policy.ensembling import TemporalEnsembler
 from filic.policy.export import cached_onnx, input_names
@@ -110,7 +116,10 @@ class FilicPolicy:
         ensemble: bool = True,
         compile: bool = False,
         action_steps: int = 1,
+        latent: str = "zero",
     ) -> None:
+        if latent not in LATENT_MODES:
+            raise FilicError(f"unknown latent mode {latent!r} (choose from {', '.join(LATENT_MODES)})")
         if backend not in BACKENDS:
             raise FilicError(f"unknown backend {backend!r} (choose from {', '.join(BACKENDS)})")
         if precision not in ("fp32", "bf16"):
@@ -143,6 +152,8 @@ class FilicPolicy:
         # the states of this episode's last motion_ticks + 1 ticks (``motion_ticks``), oldest first
         self._states: deque[np.ndarray] = deque(maxlen=self.config.motion_ticks + 1)
         self._ticks = 0  # the ticks ``act`` has served this episode (``episode_time``)
+        self.latent = latent
+        self._z = np.zeros((1, self.config.latent_dim), np.float32)  # this episode's CVAE latent
         if self.compiled:
             self._compile_now()
 
@@ -192,18 +203,21 @@ class FilicPolicy:
         check_features(self.config, features, what)
 
     # ---- running ------------------------------------------------------------------------------------------
-    def reset(self) -> None:
+    def reset(self, seed: int | None = None) -> None:
         """Start a new episode (clears the temporal ensemble, the open-loop queue, the motion history and the
-        episode's clock)."""
+        episode's clock); with ``latent="episode"`` draw its z from N(0, I), seeded by ``seed`` (None: fresh)."""
         self.ensembler.reset()
         self._queue.clear()
         self._states.clear()
         self._ticks = 0
+        if self.latent == "episode":
+            self._z = np.random.default_rng(seed).standard_normal((1, self.config.latent_dim)).astype(np.float32)
 
     def inputs(self, obs: Mapping[str, Any]) -> dict[str, np.ndarray]:
         """Validated batch-1 arrays for the backend: images uint8 (1, n, 3, h, w), state, cue float32 (1, .), and
         with ``motion_ticks`` the motion (1, S): the state minus the oldest that ``act`` kept (this one's, if
-        none); with ``episode_time`` the time (1, 1), s: this tick's since the episode's first (0 before ``act``)."""
+        none); with ``episode_time`` the time (1, 1), s: this tick's since the episode's first (0 before ``act``);
+        the latent (1, latent_dim): the episode's z (zeros unless ``latent="episode"``)."""
         cfg = self.config
         missing = [k for k in self.required_keys if k not in obs]
         if missing:
@@ -229,6 +243,7 @@ class FilicPolicy:
             out["motion"] = out["state"] - (self._states[0] if self._states else out["state"])
         if cfg.episode_time:
             out["time"] = np.array([[max(self._ticks - 1, 0) / cfg.fps]], dtype=np.float32)
+        out["latent"] = self._z
         return out
 
     @staticmethod

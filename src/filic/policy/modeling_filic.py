@@ -8,7 +8,8 @@ images uint8 (B, n, 3, H, W) -> /255, ImageNet mean/std -> ResNet18 trunk (one p
 state (EE position, m) and cue (wrench N/Nm, or joint torque Nm) -> dataset mean/std -> ContactFusion ->
 proprio token; with ``motion_ticks`` > 0, the EE's displacement over those ticks (m) -> mean/std -> linear ->
 motion token; with ``episode_time``, the time since the episode's first frame (s) -> sines/cosines -> linear ->
-time token; CVAE latent z (training: posterior over [CLS, state, actions]; inference: z = 0) -> latent token;
+time token; CVAE latent z (training: posterior over [CLS, state, actions]; inference: z = 0, or the batch's
+``latent`` (B, latent_dim), a draw from the prior N(0, I)) -> latent token;
 encoder over [latent, proprio, (motion,) (time,) visual tokens]; decoder with k learned queries, ALL decoder layers in
 sequence (the original ACT feeds only the first decoder layer's output to the head; not here); linear head ->
 normalised actions (B, k, A), de-normalised by ``predict``.
@@ -197,7 +198,8 @@ class FilicModel(nn.Module):
     # ---- forward -------------------------------------------------------------------------------------------
     def forward(self, batch: Batch, use_posterior: bool | None = None) -> FilicOutput:
         """Normalised action chunk. Posterior latent when actions are given (and by default in training);
-        sampled in training mode, its mean in eval mode; z = 0 otherwise (inference)."""
+        sampled in training mode, its mean in eval mode; otherwise (inference) the batch's ``latent`` (B, latent_dim)
+        where it has one, else z = 0 (ACT's inference)."""
         dt = self.compute_dtype
         state = self.state_norm(batch["state"].float()).to(dt)
         cue = self.cue_norm(batch["cue"].float()).to(dt) if self.cue_norm is not None else None
@@ -209,6 +211,8 @@ class FilicModel(nn.Module):
             actions = self.normalize_actions(batch["action"], batch).to(dt)
             mu, logvar = self.encode_latent(state, actions, batch["action_is_pad"].bool())
             z = mu + (0.5 * logvar).exp() * torch.randn_like(mu) if self.training else mu
+        elif "latent" in batch:
+            z = batch["latent"].to(dt)
         else:
             z = torch.zeros(b, self.config.latent_dim, device=state.device, dtype=dt)
         tokens, pos, pooled = self.encode_images(batch["images"])
@@ -244,7 +248,7 @@ class FilicModel(nn.Module):
 
     @torch.no_grad()
     def predict(self, batch: Batch) -> torch.Tensor:
-        """De-normalised action chunk (B, k, A) with z = 0 (the caller sets eval mode)."""
+        """De-normalised action chunk (B, k, A) with z = 0 or the batch's ``latent`` (the caller sets eval mode)."""
         return self.denormalize_actions(self(batch, use_posterior=False).actions, batch)
 
 
