@@ -16,33 +16,25 @@ from typing import Any
 
 import numpy as np
 
-from filic.eval.landing import landing
+from filic.eval.landing import LandingTracker
 from filic.sim.env import EnvConfig, PegInHoleEnv
 from filic.teleop.collect import corrective_attempt, play_expert_episode
 
 
 class _Traced:
-    """``env`` with each frame's EE height (m), 40 ms mean true |F| (N) and largest 0.5 ms |F| (N) kept, from the
-    observation ``obs`` it was just reset to (``filic.eval.landing.landing``'s inputs)."""
+    """``env`` whose every step also feeds ``landing`` (a ``LandingTracker`` started from the observation ``obs``
+    it was just reset to)."""
 
     def __init__(self, env: PegInHoleEnv, obs: dict[str, Any]) -> None:
         self.env = env
-        self.heights: list[float] = []
-        self.forces: list[float] = []
-        self.step_peaks = [0.0]
-        self._keep(obs)
+        self.landing = LandingTracker(obs)
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self.env, name)
 
-    def _keep(self, obs: dict[str, Any]) -> None:
-        self.heights.append(float(obs["observation.state"][2]))
-        self.forces.append(float(np.linalg.norm(obs["observation.wrench_true"][:3])))
-
     def step(self, action: np.ndarray) -> Any:
         out = self.env.step(action)
-        self._keep(out[0])
-        self.step_peaks.append(float(out[4].get("true_force_peak_n") or 0.0))
+        self.landing.step(out[0], out[4])
         return out
 
 
@@ -50,9 +42,9 @@ def episode(env: PegInHoleEnv, seed: int, dart_m: float, search: str, overrides:
     obs, _ = env.reset(seed=seed)
     traced = _Traced(env, obs)
     success, _, _ = play_expert_episode(traced, obs, seed, corrective_attempt(seed), dart_m, None, search, overrides)
-    landed = landing(traced.heights, traced.forces, traced.step_peaks)
-    return {"success": success, "steps": len(traced.step_peaks) - 1, "speed": landed["speed_mm_s"],
-            "landing_peak": landed["peak_n"], "peak": max(traced.step_peaks)}
+    landed = traced.landing.landing()
+    return {"success": success, "steps": traced.landing.ticks, "speed": landed["speed_mm_s"],
+            "landing_peak": landed["peak_n"], "peak": traced.landing.peak_n}
 
 
 def main() -> None:

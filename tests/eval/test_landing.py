@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from filic.eval.landing import TICK_S, landing, landing_summary
+from filic.eval.landing import TICK_S, LandingTracker, landing, landing_summary
 from filic.eval.table2 import _landing_lines
 
 
@@ -24,6 +24,24 @@ def test_speed_is_the_free_fall_before_the_touch():
     assert out["speed_mm_s"] == pytest.approx(25.0)
     assert out["peak_n"] == 30.0
     assert landing(z, force)["peak_n"] is None  # demonstrations: no 0.5 ms peaks
+
+
+def test_tracker_keeps_the_frames_an_episode_steps_through():
+    z, force = _fall(0.025, 0.02)
+    peaks = force * 2.0
+    peaks[int(np.argmax(force > 1.0))] = 30.0
+
+    def obs(i: int) -> dict[str, np.ndarray]:  # the force along -z, the tip at (0, 0, z)
+        return {"observation.state": np.array([0.0, 0.0, z[i]]),
+                "observation.wrench_true": np.array([0.0, 0.0, -force[i], 0.1, 0.0, 0.0])}
+
+    tracker = LandingTracker(obs(0))
+    for i in range(1, len(z)):
+        tracker.step(obs(i), {"true_force_peak_n": peaks[i]})
+    assert tracker.ticks == len(z) - 1 and tracker.peak_n == 30.0 and tracker.peak_frame_n == 5.0
+    peaks[0] = 0.0  # no physics step before the first tick
+    assert tracker.landing() == landing(z, force, peaks)
+    assert LandingTracker(obs(0)).landing()["touch_tick"] is None
 
 
 def test_no_contact_and_too_early_contact_give_no_speed():

@@ -47,6 +47,45 @@ def landing(z_m: ArrayLike, force_mean_n: ArrayLike, step_peak_n: ArrayLike | No
     return {"touch_tick": t, "speed_mm_s": speed, "peak_n": peak}
 
 
+class LandingTracker:
+    """Keeps ``landing``'s per-frame inputs of one episode as it runs: from the observation it was reset to,
+    then one ``step(obs, info)`` per tick with the environment's observation and info (``true_force_peak_n``:
+    the tick's largest 0.5 ms true |F|, N)."""
+
+    def __init__(self, obs: dict[str, Any]) -> None:
+        self.heights: list[float] = []  # EE height (m) per frame
+        self.forces: list[float] = []  # 40 ms mean true |F| (N) per frame
+        self.step_peaks = [0.0]  # largest 0.5 ms true |F| (N) per frame (none before the first tick)
+        self._keep(obs)
+
+    def _keep(self, obs: dict[str, Any]) -> None:
+        self.heights.append(float(obs["observation.state"][2]))
+        self.forces.append(float(np.linalg.norm(obs["observation.wrench_true"][:3])))
+
+    def step(self, obs: dict[str, Any], info: dict[str, Any]) -> None:
+        """Keep one tick's frame."""
+        self._keep(obs)
+        self.step_peaks.append(float(info.get("true_force_peak_n") or 0.0))
+
+    @property
+    def ticks(self) -> int:
+        return len(self.step_peaks) - 1
+
+    @property
+    def peak_n(self) -> float:
+        """The episode's largest 0.5 ms true |F| (N)."""
+        return max(self.step_peaks)
+
+    @property
+    def peak_frame_n(self) -> float:
+        """The episode's largest 40 ms mean true |F| (N), the frame before the first tick not counted."""
+        return max(self.forces[1:], default=0.0)
+
+    def landing(self) -> dict[str, Any]:
+        """``landing`` of the frames kept so far."""
+        return landing(self.heights, self.forces, self.step_peaks)
+
+
 def demonstration_landings(dataset: Any) -> list[float]:
     """The landing speeds (mm/s) of a ``LeRobotDataset``'s episodes that touch after two ticks of flight."""
     speeds = []

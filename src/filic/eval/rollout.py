@@ -46,7 +46,7 @@ from filic.data.collection import (
 from filic.errors import FilicError
 from filic.estimation.estimators import METHODS
 from filic.eval.failures import failure_summary
-from filic.eval.landing import landing, landing_summary
+from filic.eval.landing import LandingTracker, landing_summary
 from filic.eval.stats import wilson_interval
 from filic.outputs import prepare_out, progress, summary, write_metrics
 from filic.policy.configuration_filic import LATENT_MODES
@@ -144,9 +144,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     info: dict[str, Any] = {"success": False}
     steps = 0
     trace: list[list[float]] = []
-    heights = [float(obs["observation.state"][2])]  # per frame, for the landing (filic.eval.landing)
-    forces = [float(np.linalg.norm(obs["observation.wrench_true"][:3]))]
-    step_peaks = [0.0]
+    landed = LandingTracker(obs)
     search = ContactSearch(ContactSearchConfig(amplitude_m=job.contact_search_m)) if job.contact_search_m else None
     for steps in range(1, env.cfg.task.max_steps + 1):
         action = policy.act(obs)
@@ -158,24 +156,22 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         if job.keep_frames and (steps - 1) % STRIP_EVERY == 0:
             strip.append(np.concatenate([obs["observation.images.eye_side"], obs["observation.images.eye_arm"]], 0))
         obs, _, terminated, truncated, info = env.step(action)
-        step_peaks.append(float(info.get("true_force_peak_n") or 0.0))  # the largest of this tick's physics steps
-        forces.append(float(np.linalg.norm(obs["observation.wrench_true"][:3])))  # this tick's 40 ms mean
-        heights.append(float(obs["observation.state"][2]))
+        landed.step(obs, info)
         if terminated or truncated:
             break
     success = bool(info["success"])
-    landed = landing(heights, forces, step_peaks)
+    touch = landed.landing()
     return {
         "trial": job.trial,
         "seed": job.seed,
         "success": success,
         "steps": steps,
         "time_s": steps / 25.0 if success else None,
-        "peak_force_n": max(step_peaks),  # the largest of every physics step's
-        "peak_force_frame_n": max(forces[1:]),  # of the 40 ms means (the frame before the first tick not counted)
-        "landing_time_s": None if landed["touch_tick"] is None else landed["touch_tick"] / 25.0,
-        "landing_speed_mm_s": landed["speed_mm_s"],
-        "landing_peak_n": landed["peak_n"],
+        "peak_force_n": landed.peak_n,  # the largest of every physics step's
+        "peak_force_frame_n": landed.peak_frame_n,  # of the 40 ms means
+        "landing_time_s": None if touch["touch_tick"] is None else touch["touch_tick"] / 25.0,
+        "landing_speed_mm_s": touch["speed_mm_s"],
+        "landing_peak_n": touch["peak_n"],
         "holding": info.get("holding"),
         "final_tcp_m": [float(x) for x in info.get("tcp_true", np.zeros(3))],
         "hole_xy_m": [float(x) for x in info.get("hole_xy", np.zeros(2))],
