@@ -29,7 +29,8 @@ def test_table2_with_two_seeds_trains_each_variant_twice_and_pools(tmp_path: Pat
         for name, seed in ((v, 0), (f"{v}_seed1", 1)):
             state = json.loads((out / "runs" / name / "checkpoints" / "step_000002" / "train_state.json").read_text())
             assert state["seed"] == seed
-            assert json.loads((out / "runs" / name / "metrics.json").read_text())["torch_threads"] == m["train_threads"]
+            trained = json.loads((out / "runs" / name / "metrics.json").read_text())
+            assert trained["torch_threads"] == m["train_threads"] and trained["cpu_capability"]
     report = (out / "report.md").read_text()
     assert "per seed" in report and "What each cue reveals" in report and "| weight EMA decay |" in report
     assert "trainings of this invocation 3 side by side" in report

@@ -342,13 +342,14 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
               "Served weights: the checkpoint's exponential moving average of the weights when the EMA decay is "
               "above 0 (`filic/policy/ema.py`), else the last optimiser step's. Validation scores the served weights.",
               "", "| variant | steps | weight EMA decay | final train loss | final val loss | minutes | "
-              "torch threads |", "|---|---|---|---|---|---|---|"]
+              "torch threads | CPU kernels |", "|---|---|---|---|---|---|---|---|"]
     for v, m in runs.items():
         minutes = m.get("total_train_seconds", m.get("seconds", 0)) / 60
         ema = m.get("ema_decay") or 0.0
         threads = m.get("torch_threads") or "-"  # runs from before it was recorded
+        kernels = m.get("cpu_capability") or "-"
         lines.append(f"| {v} | {m.get('steps')} | {ema:g} | {m.get('final_train_loss', float('nan')):.4f} | "
-                     f"{m.get('final_val_loss', float('nan')):.4f} | {minutes:.1f} | {threads} |")
+                     f"{m.get('final_val_loss', float('nan')):.4f} | {minutes:.1f} | {threads} | {kernels} |")
     lines += ["", "![Table II](table2.png)", ""]
     path = out / "report.md"
     path.write_text("\n".join(lines))

@@ -428,6 +428,9 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
         "ema_decay": cfg.ema_decay,
         "world_size": ctx.world,
         "torch_threads": torch.get_num_threads(),
+        # the CPU kernels' instruction set (AVX2, AVX512, ...): kernels of another width sum in another order, so
+        # runs of one seed on machines with different ones can part in the last bits and then in their weights
+        "cpu_capability": torch.backends.cpu.get_cpu_capability(),
         "device": str(ctx.device),
         "backbone_weights": cfg.backbone_weights,
         "backbone_norm": cfg.backbone_norm,
