@@ -144,7 +144,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     info: dict[str, Any] = {"success": False}
     steps = 0
     trace: list[list[float]] = []
-    landed = LandingTracker(obs)
+    tracker = LandingTracker(obs)
     search = ContactSearch(ContactSearchConfig(amplitude_m=job.contact_search_m)) if job.contact_search_m else None
     for steps in range(1, env.cfg.task.max_steps + 1):
         action = policy.act(obs)
@@ -156,19 +156,19 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         if job.keep_frames and (steps - 1) % STRIP_EVERY == 0:
             strip.append(np.concatenate([obs["observation.images.eye_side"], obs["observation.images.eye_arm"]], 0))
         obs, _, terminated, truncated, info = env.step(action)
-        landed.step(obs, info)
+        tracker.step(obs, info)
         if terminated or truncated:
             break
     success = bool(info["success"])
-    touch = landed.landing()
+    touch = tracker.landing()
     return {
         "trial": job.trial,
         "seed": job.seed,
         "success": success,
         "steps": steps,
         "time_s": steps / 25.0 if success else None,
-        "peak_force_n": landed.peak_n,  # the largest of every physics step's
-        "peak_force_frame_n": landed.peak_frame_n,  # of the 40 ms means
+        "peak_force_n": tracker.peak_n,  # the largest of every physics step's
+        "peak_force_frame_n": tracker.peak_frame_n,  # of the 40 ms means
         "landing_time_s": None if touch["touch_tick"] is None else touch["touch_tick"] / 25.0,
         "landing_speed_mm_s": touch["speed_mm_s"],
         "landing_peak_n": touch["peak_n"],

@@ -5,7 +5,8 @@ from the policy's size), one forward pass at batch 1, temporal ensembling of the
 (A,), same units and frame as the dataset's ``action`` (EE position in m, robot base frame).
 
 The CVAE latent (``latent``): ``zero`` is ACT's inference, z = 0, the prior's mean, every tick; ``episode``
-(beyond the paper) draws z once per episode from the prior N(0, I) (``reset(seed)``) and keeps it, so that a
+(beyond the paper) draws z once per episode from the prior N(0, I) at ``reset(seed)`` (z = 0 until the first
+reset) and keeps it, so that a
 policy whose demonstrations choose among several ways (a blind search's first direction) commits to one of them
 rather than averaging them. It only matters where training kept the latent in use (a small ``kl_weight``: at
 ACT's 10 the KL falls to ~1e-5 nats within 30 steps here and the decoder ignores z).
