@@ -18,8 +18,8 @@ there a policy that sees its own motion can stop for good: its first target lead
 friction's deadband, the arm stays, the next observation is the same (measured: a stalled ``pos_ef`` went from
 35/50 with 1 to 50/50 with 3, 5, 10 or 25; docs/experiments.md). ``ensemble`` is
 ACT's temporal ensembling (weights exp(-0.01 i), i = 0 the oldest of the up to 25 predictions covering the tick).
-In this task the ensemble's near-uniform average over half a second of stale predictions drags the peg off the
-hole (measured: ``filic experiment table2`` reports both modes).
+Which mode is better depends on the checkpoint (measured on the same checkpoints: -28 to +62 pp,
+docs/experiments.md); ``filic experiment table2`` reports both.
 """
 
 from __future__ import annotations

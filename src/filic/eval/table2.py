@@ -319,14 +319,7 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
             counts += " (" + ", ".join(f"{e['successes']}/{e['trials']}" for e in per_seed) + " per seed)"
         lines.append(f"| {LABELS[v]} | {_rate_cell(r)} | {counts} | {PAPER[v]:.1f}% | {t} | {f} |")
     if ensembled:
-        lines += ["", "### The same checkpoints with ACT's temporal ensembling", "",
-                  f"Above, {_execution_words(action_steps)}. With temporal ensembling "
-                  "(exp(-0.01 i) weights, i = 0 the oldest prediction) the executed target is a near-uniform "
-                  "average of the last 25 predictions, half a second of stale plans:", "",
-                  "| proprioceptive input | success with ensembling (95% CI) | successes | paper |",
-                  "|---|---|---|---|"]
-        for v, r in ensembled.items():
-            lines.append(_paper_row(v, r))
+        lines += _ensemble_lines(ensembled, action_steps)
     if searched:
         lines += _search_lines(searched)
     lines += ["", "## Differences between variants", "",
@@ -376,6 +369,20 @@ def _dagger_lines(results: dict[str, dict[str, Any]], dagger: dict[str, Any]) ->
     lines += ["", "| comparison after DAgger | difference (pp) | 95% CI (Newcombe) | Fisher exact p |",
               "|---|---|---|---|"]
     return lines + _comparison_rows(dagger["comparisons"])
+
+
+def _ensemble_lines(ensembled: dict[str, dict[str, Any]], action_steps: int) -> list[str]:
+    """The report's section on the same checkpoints executed with ACT's temporal ensembling, with its own tests."""
+    lines = ["", "### The same checkpoints with ACT's temporal ensembling", "",
+             f"Above, {_execution_words(action_steps)}. With temporal ensembling "
+             "(exp(-0.01 i) weights, i = 0 the oldest prediction) the executed target is a near-uniform "
+             "average of the last 25 predictions, half a second of stale plans:", "",
+             "| proprioceptive input | success with ensembling (95% CI) | successes | paper |", "|---|---|---|---|"]
+    lines += [_paper_row(v, r) for v, r in ensembled.items()]
+    if set(ensembled) >= set(VARIANTS):
+        lines += ["", "| comparison, with ensembling | difference (pp) | 95% CI (Newcombe) | Fisher exact p |",
+                  "|---|---|---|---|", *_comparison_rows(_comparisons(ensembled))]
+    return lines
 
 
 def _search_lines(searched: dict[str, Any]) -> list[str]:
@@ -640,7 +647,9 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                                "cue_leakage_search_r2": leak_search,
                                "demonstration_landing_speed_mm_s": demo_landing,
                                "paper": PAPER, "execution": "chunk", "action_steps": action_steps, "latent": latent,
-                               "with_temporal_ensembling": ensembled, "with_contact_search": searched,
+                               "with_temporal_ensembling": ensembled,
+                               "comparisons_with_temporal_ensembling": _comparisons(ensembled) if ensembled else None,
+                               "with_contact_search": searched,
                                "train_jobs": jobs,
                                "train_threads": train_threads, "policy_set": list(policy_set),
                                "dagger": dagger}
