@@ -129,16 +129,17 @@ def test_bar_chart_takes_no_successes(tmp_path: Path) -> None:
 def test_ensembled_section_tests_the_variants_against_each_other() -> None:
     """The ensembled evaluation gets its own pairwise tests (29th session: 38 / 50 / 47 of 50)."""
     from filic.eval.stats import wilson_interval
-    from filic.eval.table2 import _ensemble_lines
+    from filic.eval.table2 import _comparisons, _ensemble_lines
 
     def rate(k: int) -> dict[str, object]:
         return {"successes": k, "trials": 50, "success_rate": k / 50, "ci95": list(wilson_interval(k, 50))}
 
-    lines = _ensemble_lines({"pos": rate(38), "pos_jt": rate(50), "pos_ef": rate(47)}, 5)
+    ensembled = {"pos": rate(38), "pos_jt": rate(50), "pos_ef": rate(47)}
+    lines = _ensemble_lines(ensembled, _comparisons(ensembled), 5)
     assert "| EE position + joint torque | 100.0% (92.9-100.0) | 50/50 | 80.0% |" in lines
     assert "| pos_ef vs pos_jt | -6.0 | -16.2 to +2.1 | 0.242 |" in lines
     assert "| pos_jt vs pos | +24.0 | +12.0 to +37.4 | 0.000 |" in lines
-    assert not any("comparison" in line for line in _ensemble_lines({"pos": rate(38)}, 5))  # one variant: no tests
+    assert not any("comparison" in line for line in _ensemble_lines(ensembled, None, 5))  # no tests given: none shown
 
 
 def test_report_header_says_when_the_demonstrations_were_recorded_with_dart():

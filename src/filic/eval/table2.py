@@ -302,7 +302,8 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
                  leakage: dict[str, list[float]] | None = None, dagger: dict[str, Any] | None = None,
                  action_steps: int = DEFAULT_ACTION_STEPS, searched: dict[str, Any] | None = None,
                  leakage_search: dict[str, list[float]] | None = None,
-                 demo_landing_mm_s: list[float] | None = None) -> Path:
+                 demo_landing_mm_s: list[float] | None = None,
+                 ensembled_comparisons: dict[str, dict[str, float]] | None = None) -> Path:
     """``report.md``: our table beside the paper's, intervals, tests, training figures."""
     lines = [f"# Table II in simulation\n\n{header}\n",
              "| proprioceptive input | ours: success (95% Wilson CI) | successes | paper | mean time (s) | "
@@ -319,7 +320,7 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
             counts += " (" + ", ".join(f"{e['successes']}/{e['trials']}" for e in per_seed) + " per seed)"
         lines.append(f"| {LABELS[v]} | {_rate_cell(r)} | {counts} | {PAPER[v]:.1f}% | {t} | {f} |")
     if ensembled:
-        lines += _ensemble_lines(ensembled, action_steps)
+        lines += _ensemble_lines(ensembled, ensembled_comparisons, action_steps)
     if searched:
         lines += _search_lines(searched)
     lines += ["", "## Differences between variants", "",
@@ -371,17 +372,18 @@ def _dagger_lines(results: dict[str, dict[str, Any]], dagger: dict[str, Any]) ->
     return lines + _comparison_rows(dagger["comparisons"])
 
 
-def _ensemble_lines(ensembled: dict[str, dict[str, Any]], action_steps: int) -> list[str]:
-    """The report's section on the same checkpoints executed with ACT's temporal ensembling, with its own tests."""
+def _ensemble_lines(ensembled: dict[str, dict[str, Any]], comparisons: dict[str, dict[str, float]] | None,
+                    action_steps: int) -> list[str]:
+    """The report's section on the same checkpoints executed with ACT's temporal ensembling, and its tests."""
     lines = ["", "### The same checkpoints with ACT's temporal ensembling", "",
              f"Above, {_execution_words(action_steps)}. With temporal ensembling "
              "(exp(-0.01 i) weights, i = 0 the oldest prediction) the executed target is a near-uniform "
              "average of the last 25 predictions, half a second of stale plans:", "",
              "| proprioceptive input | success with ensembling (95% CI) | successes | paper |", "|---|---|---|---|"]
     lines += [_paper_row(v, r) for v, r in ensembled.items()]
-    if set(ensembled) >= set(VARIANTS):
+    if comparisons:
         lines += ["", "| comparison, with ensembling | difference (pp) | 95% CI (Newcombe) | Fisher exact p |",
-                  "|---|---|---|---|", *_comparison_rows(_comparisons(ensembled))]
+                  "|---|---|---|---|", *_comparison_rows(comparisons)]
     return lines
 
 
@@ -598,6 +600,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
             searched["results"][v] = pool_evaluations(evals)
         searched["comparisons"] = _comparisons(searched["results"])
     comparisons = _comparisons(results)
+    ensembled_comparisons = _comparisons(ensembled) if ensembled else None
     dagger: dict[str, Any] | None = None
     if dagger_episodes > 0:
         dagger = {"episodes": dagger_episodes, "results": {}, "rollout_success": {}}
@@ -640,7 +643,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
     _bar_chart(out / "table2.png", results, f"Table II in simulation ({preset} preset, {trials} trials each)",
                dagger["results"] if dagger else None)
     write_report(out, results, comparisons, header, runs, ensembled, leak, dagger, action_steps, searched,
-                 leak_search, demo_landing)
+                 leak_search, demo_landing, ensembled_comparisons)
     metrics: dict[str, Any] = {**results, "demos": collection.get("episodes"), "preset": preset,
                                "comparisons": comparisons, "trials": trials, "seeds": seeds, "seconds": seconds,
                                "invocations": invocations, "cue_leakage_r2": leak,
@@ -648,7 +651,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                                "demonstration_landing_speed_mm_s": demo_landing,
                                "paper": PAPER, "execution": "chunk", "action_steps": action_steps, "latent": latent,
                                "with_temporal_ensembling": ensembled,
-                               "comparisons_with_temporal_ensembling": _comparisons(ensembled) if ensembled else None,
+                               "comparisons_with_temporal_ensembling": ensembled_comparisons,
                                "with_contact_search": searched,
                                "train_jobs": jobs,
                                "train_threads": train_threads, "policy_set": list(policy_set),
