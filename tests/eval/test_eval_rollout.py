@@ -61,6 +61,9 @@ def test_eval_metrics_and_determinism_across_workers(tiny_run, tmp_path):
 
 def test_eval_wrong_variant_inputs_and_missing_checkpoint(tiny_run, tmp_path):
     assert main(["eval", "--checkpoint", str(tmp_path / "nope"), "--trials", "1", "--out", str(tmp_path / "o")]) == 2
+    # a clock limit for a policy that reads no clock is refused, not silently ignored
+    assert main(["eval", "--checkpoint", str(tiny_run), "--trials", "1", "--out", str(tmp_path / "o"),
+                 "--clock-limit-s", "7"]) == 2
 
 
 def test_eval_with_temporal_ensembling(tiny_run, tmp_path):

@@ -14,7 +14,7 @@ from policy_fixtures import TINY, tiny_set_args
 from filic.data.lerobot import LeRobotDataset
 from filic.errors import FilicError
 from filic.policy import train
-from filic.policy.configuration_filic import make_config
+from filic.policy.configuration_filic import FilicConfig, make_config
 from filic.policy.export import export_onnx
 from filic.policy.inference import FilicPolicy
 from filic.policy.modeling_filic import FilicModel
@@ -239,8 +239,26 @@ def test_episode_time_train_serve_and_export(tiny_dataset: Path, tmp_path: Path)
         policy.act(obs[0])  # the same observation, ten ticks on
     assert not np.allclose(policy.predict_chunk(obs[0]), at_start, atol=1e-6)
     _onnx_serves_as_torch(run, obs[:4], "time")
+    # a clock limit: the time read runs on to the limit (s) and stays there; a negative one is refused
+    held = FilicPolicy.load(run, backend="torch", ensemble=False, action_steps=1, clock_limit_s=2 / 25)
+    read, chunk_of = [], held.predict_chunk
+    held.predict_chunk = lambda o: (read.append(held.inputs(o)["time"][0, 0]), chunk_of(o))[1]  # type: ignore[method-assign]
+    for o in obs:
+        held.act(o)
+    np.testing.assert_allclose(read, [0.0, 1 / 25, 2 / 25, 2 / 25, 2 / 25, 2 / 25], atol=1e-7)
+    with pytest.raises(FilicError, match="clock limit"):
+        FilicPolicy.load(run, backend="torch", clock_limit_s=-1.0)
     plain = FilicModel(make_config("cpu", "pos_ef", **TINY))
     assert plain.time_proj is None and plain.extra_pos.num_embeddings == 2
+    # other periods: as many features, a checkpoint keeps them; none <= 0 s
+    slow = make_config("cpu", "pos_ef", **TINY, episode_time=True, time_periods_s=[16, 32, 64])
+    assert FilicModel(slow).time_proj.in_features == 6  # type: ignore[union-attr]
+    assert FilicConfig.from_dict(slow.to_dict()).time_periods_s == (16, 32, 64)
+    np.testing.assert_allclose(time_features(torch.tensor([[8.0]]), (16.0,)).numpy(), [[0.0, -1.0]], atol=1e-6)
+    assert model.config.time_periods_s == TIME_PERIODS_S  # the default, and that of checkpoints before the field
+    for bad in ([], [0.0], ["a"]):
+        with pytest.raises(FilicError, match="time_periods_s"):
+            make_config("cpu", "pos_ef", time_periods_s=bad)
 
 
 def _onnx_serves_as_torch(run: Path, obs: list[dict[str, Any]], input_name: str) -> None:

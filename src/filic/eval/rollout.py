@@ -75,6 +75,7 @@ class TrialJob:
     estimator: str | None = None  # None: the wrench estimator the policy's demonstrations were recorded with
     contact_search_m: float = 0.0  # > 0: the contact search's start radius (m; filic.control.contact_search)
     latent: str = "zero"  # the CVAE latent: "zero" (ACT) or "episode" (a draw from the prior per trial)
+    clock_limit_s: float | None = None  # ``episode_time`` policies: the time they read stops here (s; None: runs on)
 
 
 _CACHE: dict[str, Any] = {}
@@ -92,7 +93,8 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
                   image_hw: tuple[int, int] | None = None,
                   estimator: str | None = None,
                   friction_compensation: float | None = None,
-                  action_steps: int | None = None, latent: str = "zero") -> tuple[Any, Any]:
+                  action_steps: int | None = None, latent: str = "zero",
+                  clock_limit_s: float | None = None) -> tuple[Any, Any]:
     """The policy and its environment, cached per worker process. ``image_hw``: render at this size (a
     recording's, for ``filic dagger``) instead of the policy's input size; the policy resizes either way.
     ``friction_compensation``: the inner loop's Coulomb feed-forward (``filic.control.friction_compensation``);
@@ -103,7 +105,7 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
     torch.set_num_threads(1)
     action_steps = resolve_action_steps(ensemble, action_steps)
     key = (f"{checkpoint}|{profile}|{backend}|{ensemble}|{image_hw}|{estimator}|{friction_compensation}|{action_steps}"
-           f"|{latent}")
+           f"|{latent}|{clock_limit_s}")
     if _CACHE.get("key") != key:
         from filic.policy.inference import FilicPolicy
         from filic.sim.env import EnvConfig, PegInHoleEnv
@@ -113,7 +115,7 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
             _CACHE.pop("env").close()     # on another, where its GL context cannot be made current
 
         policy = FilicPolicy.load(checkpoint, backend=backend, ensemble=ensemble, action_steps=action_steps,
-                                  latent=latent)
+                                  latent=latent, clock_limit_s=clock_limit_s)
         height, width = image_hw or policy.config.image_size
         # render as the training data was rendered (checkpoints from before the settings saw point sampling and a
         # 75 deg wrist camera)
@@ -137,7 +139,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     """One seeded evaluation episode."""
     policy, env = worker_setup(job.checkpoint, job.profile, job.backend, job.ensemble,
                                estimator=job.estimator, friction_compensation=job.friction_compensation,
-                               action_steps=job.action_steps, latent=job.latent)
+                               action_steps=job.action_steps, latent=job.latent, clock_limit_s=job.clock_limit_s)
     obs, _ = env.reset(seed=job.seed)
     policy.reset(seed=job.seed)
     strip: list[np.ndarray] = []
@@ -261,14 +263,16 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
              profile: str = "default", backend: str = "auto", max_strips: int = 10,
              execution: str = "chunk", trace_trials: tuple[int, ...] = (),
              friction_compensation: float | None = None, action_steps: int | None = None,
-             estimator: str | None = None, contact_search_m: float = 0.0, latent: str = "zero") -> dict[str, Any]:
+             estimator: str | None = None, contact_search_m: float = 0.0, latent: str = "zero",
+             clock_limit_s: float | None = None) -> dict[str, Any]:
     """Run ``trials`` seeded trials (in ``workers`` processes); writes failures (and ``OUT/traces/`` of the
     trials in ``trace_trials``) and returns the metrics. ``friction_compensation``, ``estimator`` None: as
     recorded. ``contact_search_m`` > 0: the targets follow a spiral of this start radius (m) while the tool is
     pressed and stuck (``filic.control.contact_search``; 0: the policy's targets as they are).
     ``action_steps``: with ``chunk`` execution, the chunk's targets executed open loop per forward pass (None:
     ``DEFAULT_ACTION_STEPS``; temporal ensembling takes only 1). ``latent``: the CVAE's z, ``zero`` (ACT) or
-    ``episode`` (one draw from the prior per trial, seeded by the trial's seed; ``FilicPolicy``)."""
+    ``episode`` (one draw from the prior per trial, seeded by the trial's seed; ``FilicPolicy``).
+    ``clock_limit_s``: a policy trained with the episode clock reads at most this time (s; None: the true time)."""
     checkpoint = str(checkpoint)
     from filic.policy.inference import FilicPolicy
 
@@ -277,7 +281,11 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
     ensemble = execution == "ensemble"
     action_steps = resolve_action_steps(ensemble, action_steps)
     # clear errors now (a bad checkpoint, action steps outside the chunk), and the ONNX export cached once
-    loaded = FilicPolicy.load(checkpoint, backend=backend, ensemble=ensemble, action_steps=action_steps, latent=latent)
+    loaded = FilicPolicy.load(checkpoint, backend=backend, ensemble=ensemble, action_steps=action_steps, latent=latent,
+                              clock_limit_s=clock_limit_s)
+    if clock_limit_s is not None and not loaded.config.episode_time:
+        raise FilicError("a clock limit only applies to policies trained with the episode clock (episode_time); "
+                         f"{checkpoint} reads no clock")
     if friction_compensation is None:
         friction_compensation = recorded_friction_compensation(loaded.config.extra)
     if not 0.0 <= friction_compensation <= 1.0:
@@ -293,7 +301,7 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         raise FilicError(f"trial {bad[0]} cannot be traced: the trials are 0..{trials - 1}")
     jobs = [TrialJob(checkpoint, i, seed + i, profile, backend, ensemble, trace=i in trace_trials,
                      friction_compensation=friction_compensation, action_steps=action_steps, estimator=estimator,
-                     contact_search_m=contact_search_m, latent=latent)
+                     contact_search_m=contact_search_m, latent=latent, clock_limit_s=clock_limit_s)
             for i in range(trials)]
     t0 = time.perf_counter()
     results: list[dict[str, Any]] = []
@@ -333,6 +341,7 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         "action_steps": action_steps,
         "contact_search_mm": 1000 * contact_search_m,
         "latent": latent,
+        "clock_limit_s": clock_limit_s,
         "seconds": time.perf_counter() - t0,
         "per_trial": results,
     }
@@ -369,6 +378,10 @@ def main(argv: list[str]) -> int:
                         help="the CVAE latent: zero (ACT's inference, default) or episode (beyond the paper: one draw "
                              "from the prior N(0, I) per trial, seeded by its seed; for policies trained with a small "
                              "kl_weight, whose latent carries the demonstrations' choices)")
+    parser.add_argument("--clock-limit-s", type=float, default=None, metavar="S",
+                        help="policies trained with the episode clock (episode_time): the time they read stops at S "
+                             "seconds, e.g. the demonstrations' longest, so that they never read a time they were not "
+                             "trained on; default: the clock runs on")
     parser.add_argument("--trace", default="", metavar="TRIALS",
                         help="comma-separated trial numbers (e.g. 0,3) whose per-tick state, command and wrench "
                              "go to OUT/traces/trace_XXX.csv and .png")
@@ -385,7 +398,8 @@ def main(argv: list[str]) -> int:
     metrics = evaluate(args.checkpoint, args.trials, out, args.workers, args.seed, args.profile, args.backend,
                        execution=args.execution, trace_trials=trace_trials,
                        friction_compensation=args.friction_compensation, action_steps=args.action_steps,
-                       estimator=args.estimator, contact_search_m=args.contact_search_mm / 1000, latent=args.latent)
+                       estimator=args.estimator, contact_search_m=args.contact_search_mm / 1000, latent=args.latent,
+                       clock_limit_s=args.clock_limit_s)
     write_metrics(out, metrics)
     lo, hi = metrics["ci95"]
     ended = ", ".join(f"{n} {o}" for o, n in metrics["failures"]["counts"].items() if n)

@@ -80,6 +80,11 @@ class FilicConfig:
     # memoryless policy whose peg is stuck sees the same observation tick after tick and so commands the same
     # target for ever; the time changes. False: ACT's single observation
     episode_time: bool = False
+    # the clock's periods (s; ``time_features``). The default's five shortest all come round at 8 s, so at 8-9 s
+    # they read as at 0-1 s, and only the 16 and 32 s ones tell the two apart; a policy that has met few
+    # demonstrations that long reads its start there (measured: docs/experiments.md, thirtieth session). Periods
+    # all longer than an episode (e.g. [16, 32, 64]) never come round within one
+    time_periods_s: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
     image_size: tuple[int, int] = (240, 320)
     fps: float = 25.0
     # vision backbone
@@ -157,6 +162,8 @@ class FilicConfig:
              "action_dim (the action and the state both the EE position)"),
             (self.keyframe_weight >= 0.0, "keyframe_weight (>= 0)"),
             (0 <= self.motion_ticks <= 250, "motion_ticks (0..250)"),
+            (len(self.time_periods_s) >= 1 and all(isinstance(p, (int, float)) and p > 0 for p in self.time_periods_s),
+             "time_periods_s (> 0 s)"),
             (self.keyframe_weight == 0.0 or self.state_dim == self.action_dim, "keyframe_weight needs state_dim == "
              "action_dim (the arm's start pose is the command before the first)"),
         ]
@@ -185,7 +192,7 @@ class FilicConfig:
         unknown = sorted(set(data) - names)
         if unknown:
             raise FilicError(f"policy config has unknown fields: {', '.join(unknown)}")
-        for key in ("camera_keys", "image_size", "cue_indices"):
+        for key in ("camera_keys", "image_size", "cue_indices", "time_periods_s"):
             if data.get(key) is not None:
                 data[key] = tuple(data[key])
         try:

@@ -118,7 +118,10 @@ class FilicPolicy:
         compile: bool = False,
         action_steps: int = 1,
         latent: str = "zero",
+        clock_limit_s: float | None = None,
     ) -> None:
+        if clock_limit_s is not None and not clock_limit_s >= 0:
+            raise FilicError(f"the clock limit must be a time of at least 0 s, got {clock_limit_s}")
         if latent not in LATENT_MODES:
             raise FilicError(f"unknown latent mode {latent!r} (choose from {', '.join(LATENT_MODES)})")
         if backend not in BACKENDS:
@@ -153,6 +156,7 @@ class FilicPolicy:
         # the states of this episode's last motion_ticks + 1 ticks (``motion_ticks``), oldest first
         self._states: deque[np.ndarray] = deque(maxlen=self.config.motion_ticks + 1)
         self._ticks = 0  # the ticks ``act`` has served this episode (``episode_time``)
+        self.clock_limit_s = clock_limit_s  # ``episode_time``: the time read stops here (s; None: it runs on)
         self.latent = latent
         self._z = np.zeros((1, self.config.latent_dim), np.float32)  # this episode's CVAE latent
         if self.compiled:
@@ -217,7 +221,8 @@ class FilicPolicy:
     def inputs(self, obs: Mapping[str, Any]) -> dict[str, np.ndarray]:
         """Validated batch-1 arrays for the backend: images uint8 (1, n, 3, h, w), state, cue float32 (1, .), and
         with ``motion_ticks`` the motion (1, S): the state minus the oldest that ``act`` kept (this one's, if
-        none); with ``episode_time`` the time (1, 1), s: this tick's since the episode's first (0 before ``act``);
+        none); with ``episode_time`` the time (1, 1), s: this tick's since the episode's first (0 before ``act``;
+        held at ``clock_limit_s`` once past it);
         the latent (1, latent_dim): the episode's z (zeros unless ``latent="episode"``)."""
         cfg = self.config
         missing = [k for k in self.required_keys if k not in obs]
@@ -243,7 +248,8 @@ class FilicPolicy:
         if cfg.motion_ticks:
             out["motion"] = out["state"] - (self._states[0] if self._states else out["state"])
         if cfg.episode_time:
-            out["time"] = np.array([[max(self._ticks - 1, 0) / cfg.fps]], dtype=np.float32)
+            t = max(self._ticks - 1, 0) / cfg.fps
+            out["time"] = np.array([[t if self.clock_limit_s is None else min(t, self.clock_limit_s)]], np.float32)
         out["latent"] = self._z
         return out
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import torch
@@ -33,9 +34,9 @@ from filic.policy.fusion import ContactFusion
 from filic.policy.normalize import ImageNormalizer, Normalizer
 from filic.policy.transformer import Decoder, Encoder, sine_2d, sinusoid_table
 
-# the periods (s) of ``time_features``: from a blind spiral's half turn to beyond an episode (12 s), so that the
-# features tell every time of an episode apart
-TIME_PERIODS_S = (0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
+# the default periods (s) of ``time_features`` (``FilicConfig.time_periods_s``): from a blind spiral's half turn to
+# beyond an episode (12 s); jointly they tell every time of an episode apart
+TIME_PERIODS_S = FilicConfig.time_periods_s
 
 Batch = dict[str, torch.Tensor]
 
@@ -90,7 +91,7 @@ class FilicModel(nn.Module):
         # the EE's recent displacement (``motion_ticks``): one more token; None keeps ACT's layout (and old weights)
         self.motion_proj = nn.Linear(cfg.state_dim, d) if cfg.motion_ticks else None
         # the time since the episode started (``episode_time``): one more token, from its sinusoidal features
-        self.time_proj = nn.Linear(2 * len(TIME_PERIODS_S), d) if cfg.episode_time else None
+        self.time_proj = nn.Linear(2 * len(cfg.time_periods_s), d) if cfg.episode_time else None
         # latent token, proprio token (, motion) (, time)
         self.extra_pos = nn.Embedding(2 + bool(cfg.motion_ticks) + cfg.episode_time, d)
         self.encoder = Encoder(cfg.n_encoder_layers, d, cfg.n_heads, cfg.dim_feedforward, cfg.dropout)
@@ -225,7 +226,8 @@ class FilicModel(nn.Module):
         if self.motion_proj is not None and self.motion_norm is not None:
             extra.append(self.motion_proj(self.motion_norm(batch["motion"].float()).to(dt))[:, None])
         if self.time_proj is not None:
-            extra.append(self.time_proj(time_features(batch["time"].float()).to(dt))[:, None])
+            clock = time_features(batch["time"].float(), self.config.time_periods_s)
+            extra.append(self.time_proj(clock.to(dt))[:, None])
         memory = torch.cat((*extra, tokens), dim=1)
         memory_pos = torch.cat((self.extra_pos.weight[None], pos), dim=1)
         memory = self.encoder(memory, memory_pos)
@@ -252,10 +254,10 @@ class FilicModel(nn.Module):
         return self.denormalize_actions(self(batch, use_posterior=False).actions, batch)
 
 
-def time_features(time_s: torch.Tensor) -> torch.Tensor:
+def time_features(time_s: torch.Tensor, periods_s: Sequence[float] = TIME_PERIODS_S) -> torch.Tensor:
     """Time since the episode's first frame (B, 1), s -> (B, 2 P): sin and cos of 2 pi t / T for each period T of
-    ``TIME_PERIODS_S`` (a phase, as a diffusion timestep's embedding, rather than one raw number)."""
-    angles = 2.0 * math.pi * time_s / torch.tensor(TIME_PERIODS_S, dtype=time_s.dtype, device=time_s.device)
+    ``periods_s`` (s; a phase, as a diffusion timestep's embedding, rather than one raw number)."""
+    angles = 2.0 * math.pi * time_s / torch.tensor(tuple(periods_s), dtype=time_s.dtype, device=time_s.device)
     return torch.cat((angles.sin(), angles.cos()), dim=-1)
 
 
