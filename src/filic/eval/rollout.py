@@ -10,7 +10,9 @@ physics step, and the largest 40 ms mean), and the landing (``filic.eval.landing
 contact, mm/s, and the impact's 0.5 ms peak, N). Failed trials are kept as
 frame strips (``OUT/failures/trial_XXX.png``) so a person can see how they failed.
 ``--trace 0,3`` also keeps those trials' per-tick state, command and wrench (``OUT/traces/trace_XXX.csv`` and a
-plot of the tip's height, the commanded lead and the estimated vs true force), to see why a policy stalls.
+plot of the tip's height, the commanded lead and the estimated vs true force), to see why a policy stalls
+(``scripts/face_search.py`` reads them: when the tip touched, lifted off and dropped in). ``--clock-limit-s S``
+holds the time a policy with the episode clock reads at S s: what it does past its demonstrations' times.
 
 Execution (``--execution``): ``chunk`` (default) runs the policy every ``--action-steps`` ticks (default 5) and
 executes the first that many targets of its chunk open loop; 1 is a receding horizon, the policy every tick, and
