@@ -83,7 +83,8 @@ class FilicConfig:
     # the clock's periods (s; ``time_features``). The default's five shortest all come round at 8 s, so at 8-9 s
     # they read as at 0-1 s, and only the 16 and 32 s ones tell the two apart; a policy that has met few
     # demonstrations that long reads its start there (measured: docs/experiments.md, thirtieth session). Periods
-    # all longer than an episode (e.g. [16, 32, 64]) never come round within one
+    # all longer than an episode (e.g. [16, 32, 64]) never come round within one, but lose the spiral's phase
+    # (measured worse for every variant there)
     time_periods_s: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
     image_size: tuple[int, int] = (240, 320)
     fps: float = 25.0
