@@ -250,6 +250,8 @@ def test_episode_time_train_serve_and_export(tiny_dataset: Path, tmp_path: Path)
         FilicPolicy.load(run, backend="torch", clock_limit_s=-1.0)
     plain = FilicModel(make_config("cpu", "pos_ef", **TINY))
     assert plain.time_proj is None and plain.extra_pos.num_embeddings == 2
+    with pytest.raises(FilicError, match="reads no clock"):  # a limit for a policy without the clock
+        FilicPolicy(plain, backend="torch", clock_limit_s=7.0)
     # other periods: as many features, a checkpoint keeps them; none <= 0 s
     slow = make_config("cpu", "pos_ef", **TINY, episode_time=True, time_periods_s=[16, 32, 64])
     assert FilicModel(slow).time_proj.in_features == 6  # type: ignore[union-attr]

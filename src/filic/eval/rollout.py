@@ -282,12 +282,10 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         raise FilicError(f"unknown execution mode {execution!r} (known: {', '.join(EXECUTION_MODES)})")
     ensemble = execution == "ensemble"
     action_steps = resolve_action_steps(ensemble, action_steps)
-    # clear errors now (a bad checkpoint, action steps outside the chunk), and the ONNX export cached once
+    # clear errors now (a bad checkpoint, action steps outside the chunk, a clock limit for a policy without a
+    # clock), and the ONNX export cached once
     loaded = FilicPolicy.load(checkpoint, backend=backend, ensemble=ensemble, action_steps=action_steps, latent=latent,
                               clock_limit_s=clock_limit_s)
-    if clock_limit_s is not None and not loaded.config.episode_time:
-        raise FilicError("a clock limit only applies to policies trained with the episode clock (episode_time); "
-                         f"{checkpoint} reads no clock")
     if friction_compensation is None:
         friction_compensation = recorded_friction_compensation(loaded.config.extra)
     if not 0.0 <= friction_compensation <= 1.0:

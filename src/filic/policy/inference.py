@@ -130,6 +130,9 @@ class FilicPolicy:
             raise FilicError(f"unknown precision {precision!r} (fp32 or bf16)")
         self.model = model.eval()
         self.config: FilicConfig = model.config
+        if clock_limit_s is not None and not self.config.episode_time:
+            raise FilicError("a clock limit only applies to policies trained with the episode clock (episode_time); "
+                             "this one reads no clock")
         dev = torch.device(device)
         backend = auto_backend(dev) if backend == "auto" else backend
         if num_threads is not None and dev.type == "cpu":
