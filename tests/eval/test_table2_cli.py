@@ -34,6 +34,8 @@ def test_table2_with_two_seeds_trains_each_variant_twice_and_pools(tmp_path: Pat
     report = (out / "report.md").read_text()
     assert "per seed" in report and "What each cue reveals" in report and "| weight EMA decay |" in report
     assert "trainings of this invocation 3 side by side" in report
+    within = m["within_demonstration_time"]  # the toy demonstrations' longest time against the trials'
+    assert within["chunk"]["variants"]["pos"]["trials"] == 2 and "## Within the demonstrations' time" in report
     assert f"| {m['train_threads']} |" in report  # each run's thread count in the training table
     assert any(m[v]["successes"] < 2 for v in ("pos", "pos_jt", "pos_ef")) == ("How the failures ended" in report)
     assert len(m["invocations"]) == 1 and m["with_contact_search"] is None and "contact search" not in report

@@ -3,7 +3,8 @@
 150 demonstrations (the paper's mix), the three proprioceptive variants (``pos``, ``pos_jt``, ``pos_ef``) trained
 with identical seeds and hyperparameters, 50 seeded trials each through the full dual loop. Writes
 ``report.md`` (our table beside the paper's 68.0 / 80.0 / 90.0 %, Wilson intervals, Fisher's exact test and a
-Newcombe interval for every pair), ``table2.png`` and ``metrics.json``. Every stage is resumable: a dataset,
+Newcombe interval for every pair; the same for the successes no later than the slowest demonstration's,
+``filic.eval.demo_time``), ``table2.png`` and ``metrics.json``. Every stage is resumable: a dataset,
 a finished run or a finished evaluation in OUT is reused, so an interrupted experiment continues.
 
 ``--dagger-episodes N`` adds one DAgger round per training, the same for every variant (beyond the paper): the
@@ -44,6 +45,7 @@ from filic.data.collection import (
 )
 from filic.errors import FilicError
 from filic.estimation.estimators import METHODS
+from filic.eval.demo_time import demonstration_end_times, split_successes
 from filic.eval.landing import demonstration_landings
 from filic.eval.rollout import DEFAULT_ACTION_STEPS
 from filic.eval.stats import compare_rates
@@ -248,9 +250,11 @@ def pool_evaluations(evals: list[dict[str, Any]]) -> dict[str, Any]:
     trainings, which ``per_seed`` shows."""
     from filic.eval.rollout import summarize_trials
 
+    trials = [t for e in evals for t in e["per_trial"]]
     return {
-        **summarize_trials([t for e in evals for t in e["per_trial"]]),
+        **summarize_trials(trials),
         "per_seed": [{"successes": e["successes"], "trials": e["trials"]} for e in evals],
+        "success_times_s": [t["time_s"] for t in trials if t["success"]],
     }
 
 
@@ -303,7 +307,8 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
                  action_steps: int = DEFAULT_ACTION_STEPS, searched: dict[str, Any] | None = None,
                  leakage_search: dict[str, list[float]] | None = None,
                  demo_landing_mm_s: list[float] | None = None,
-                 ensembled_comparisons: dict[str, dict[str, float]] | None = None) -> Path:
+                 ensembled_comparisons: dict[str, dict[str, float]] | None = None,
+                 within: dict[str, Any] | None = None) -> Path:
     """``report.md``: our table beside the paper's, intervals, tests, training figures."""
     lines = [f"# Table II in simulation\n\n{header}\n",
              "| proprioceptive input | ours: success (95% Wilson CI) | successes | paper | mean time (s) | "
@@ -326,6 +331,7 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
     lines += ["", "## Differences between variants", "",
               "| comparison | difference (pp) | 95% CI (Newcombe) | Fisher exact p |", "|---|---|---|---|"]
     lines += _comparison_rows(comparisons)
+    lines += _within_lines(within)
     lines += _failure_lines(results)
     lines += _landing_lines(results, demo_landing_mm_s)
     if dagger:
@@ -416,6 +422,50 @@ def _comparisons(results: dict[str, dict[str, Any]]) -> dict[str, dict[str, floa
         ra, rb = results[a], results[b]
         out[f"{b} vs {a}"] = compare_rates(ra["successes"], ra["trials"], rb["successes"], rb["trials"])
     return out
+
+
+def within_demonstration_time(demo_times_s: list[float], results: dict[str, dict[str, Any]],
+                               ensembled: dict[str, dict[str, Any]] | None = None) -> dict[str, Any] | None:
+    """Each variant's successes within the longest demonstration's time and after it (``filic.eval.demo_time``),
+    for each execution evaluated, with the comparisons of the rates within; None without demonstrations or times
+    (evaluations from before the pooled results kept them)."""
+    import numpy as np
+
+    if not demo_times_s or any("success_times_s" not in r for r in results.values()):
+        return None
+    limit = max(demo_times_s)
+    percentiles = [float(x) for x in np.percentile(demo_times_s, (50, 90))]
+    out: dict[str, Any] = {"longest_demonstration_s": limit, "demonstration_s_percentiles_50_90": percentiles}
+    for name, rs in (("chunk", results), ("ensemble", ensembled or {})):
+        if rs:
+            split = {v: split_successes(r["success_times_s"], r["trials"], limit) for v, r in rs.items()}
+            out[name] = {"variants": split, "comparisons": _comparisons(split)}
+    return out
+
+
+def _within_lines(within: dict[str, Any] | None) -> list[str]:
+    """The report's section on the successes that come after every demonstration had ended."""
+    if not within:
+        return []
+    limit = within["longest_demonstration_s"]
+    median, p90 = within["demonstration_s_percentiles_50_90"]
+    lines = ["", "## Within the demonstrations' time", "",
+             f"The demonstrations insert in {median:.2f} s (median; 90th percentile {p90:.2f} s, the longest "
+             f"{limit:.2f} s). A success after {limit:.2f} s is behaviour at a time no training frame had; with the "
+             "episode clock (`episode_time`) its shorter periods have come round by then, so such successes may be "
+             "the clock's and not the observation's (`filic/eval/demo_time.py`).", "",
+             f"| execution | proprioceptive input | successes by {limit:.2f} s (95% CI) | successes after |",
+             "|---|---|---|---|"]
+    for name, words in (("chunk", "chunks"), ("ensemble", "temporal ensembling")):
+        for v, r in within.get(name, {}).get("variants", {}).items():
+            lo, hi = r["ci95"]
+            lines.append(f"| {words} | {LABELS[v]} | {100 * r['success_rate']:.1f}% ({100 * lo:.1f}-{100 * hi:.1f}), "
+                         f"{r['successes']}/{r['trials']} | {r['successes_after']} |")
+    for name, words in (("chunk", "chunks"), ("ensemble", "ensembling")):
+        if name in within and any(r["successes_after"] for r in within[name]["variants"].values()):
+            lines += ["", f"| comparison by {limit:.2f} s, {words} | difference (pp) | 95% CI (Newcombe) | "
+                      "Fisher exact p |", "|---|---|---|---|", *_comparison_rows(within[name]["comparisons"])]
+    return lines
 
 
 def _landing_lines(results: dict[str, dict[str, Any]], demo_speeds: list[float] | None) -> list[str]:
@@ -623,7 +673,9 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
     leak, leak_search = cue_leakage(data_root, seed)
     from filic.data.lerobot import LeRobotDataset
 
-    demo_landing = demonstration_landings(LeRobotDataset.open(data_root))
+    demo_data = LeRobotDataset.open(data_root)
+    demo_landing = demonstration_landings(demo_data)
+    within = within_demonstration_time(demonstration_end_times(demo_data), results, ensembled)
     seconds = time.perf_counter() - t0
     invocations = [*previous, {"seconds": round(seconds, 1), "stages": stage_s}]
     ran = ", ".join(f"{k} {v / 60:.1f}" for k, v in stage_s.items() if v >= 1.0) or "nothing (all reused)"
@@ -643,12 +695,13 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
     _bar_chart(out / "table2.png", results, f"Table II in simulation ({preset} preset, {trials} trials each)",
                dagger["results"] if dagger else None)
     write_report(out, results, comparisons, header, runs, ensembled, leak, dagger, action_steps, searched,
-                 leak_search, demo_landing, ensembled_comparisons)
+                 leak_search, demo_landing, ensembled_comparisons, within)
     metrics: dict[str, Any] = {**results, "demos": collection.get("episodes"), "preset": preset,
                                "comparisons": comparisons, "trials": trials, "seeds": seeds, "seconds": seconds,
                                "invocations": invocations, "cue_leakage_r2": leak,
                                "cue_leakage_search_r2": leak_search,
                                "demonstration_landing_speed_mm_s": demo_landing,
+                               "within_demonstration_time": within,
                                "paper": PAPER, "execution": "chunk", "action_steps": action_steps, "latent": latent,
                                "with_temporal_ensembling": ensembled,
                                "comparisons_with_temporal_ensembling": ensembled_comparisons,
