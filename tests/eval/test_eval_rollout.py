@@ -59,6 +59,21 @@ def test_eval_metrics_and_determinism_across_workers(tiny_run, tmp_path):
                  "--trace", "one"]) == 2
 
 
+def test_the_paper_preset_trains_exports_and_runs_a_trial(tiny_run, tmp_path):
+    """The paper's network as it is (Table I, about 98 M parameters) with only its input made small: a training
+    step, its checkpoint, the ONNX export and a trial through the dual loop, so that a GPU run meets no path
+    that is untested here."""
+    run, out = tmp_path / "paper", tmp_path / "eval"
+    assert main(["train", "--dataset", str(tiny_run.parent / "ds"), "--variant", "pos_ef", "--preset", "paper",
+                 "--out", str(run), "--steps", "1", "--val-every", "0", "--val-fraction", "0.34",
+                 "--set", "image_size=[32,48]"]) == 0
+    trained = json.loads((run / "metrics.json").read_text())
+    assert trained["preset"] == "paper" and 84e6 <= trained["params"] <= 100e6
+    assert main(["eval", "--checkpoint", str(run), "--trials", "1", "--workers", "1", "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["trials"] == 1 and len(m["per_trial"]) == 1 and m["per_trial"][0]["steps"] > 0
+
+
 def test_eval_wrong_variant_inputs_and_missing_checkpoint(tiny_run, tmp_path):
     assert main(["eval", "--checkpoint", str(tmp_path / "nope"), "--trials", "1", "--out", str(tmp_path / "o")]) == 2
     # a clock limit for a policy that reads no clock is refused, not silently ignored

@@ -823,7 +823,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--dataset", default=None, help="use this dataset instead of collecting one")
-    parser.add_argument("--image-size", default=None, help="camera HxW of a collected dataset (preset default)")
+    parser.add_argument("--image-size", default=None,
+                        help="camera HxW of a collected dataset (preset default); the policies' input stays the "
+                        "preset's unless --set 'image_size=[H,W]'")
     parser.add_argument("--seeds", type=int, default=1,
                         help="training seeds per variant (seed, seed+1, ...); their trials are pooled")
     parser.add_argument("--dagger-episodes", type=int, default=0,
