@@ -427,11 +427,11 @@ def _comparisons(results: dict[str, dict[str, Any]]) -> dict[str, dict[str, floa
 def within_demonstration_time(demo_times_s: list[float], results: dict[str, dict[str, Any]],
                                ensembled: dict[str, dict[str, Any]] | None = None) -> dict[str, Any] | None:
     """Each variant's successes within the longest demonstration's time and after it (``filic.eval.demo_time``),
-    for each execution evaluated, with the comparisons of the rates within; None without demonstrations or times
-    (evaluations from before the pooled results kept them)."""
+    for each execution evaluated (``pool_evaluations`` results), with the comparisons of the rates within; None
+    without demonstrations."""
     import numpy as np
 
-    if not demo_times_s or any("success_times_s" not in r for r in results.values()):
+    if not demo_times_s:
         return None
     limit = max(demo_times_s)
     percentiles = [float(x) for x in np.percentile(demo_times_s, (50, 90))]
