@@ -3,6 +3,7 @@
 import json
 
 import pytest
+import torch
 
 from filic.cli import main
 from filic.eval.rollout import TRACE_COLUMNS
@@ -32,6 +33,7 @@ def test_eval_metrics_and_determinism_across_workers(tiny_run, tmp_path):
                      str(workers), "--backend", "torch", *trace]) == 0
         runs[workers] = json.loads((out / "metrics.json").read_text())
     m = runs[1]
+    assert (m["device"], m["backend"]) == ("cpu", "torch")
     assert m["execution"] == "chunk" and m["action_steps"] == 5  # the default: 5 targets per forward pass
     for key in ("success_rate", "ci95", "trials", "successes", "mean_time_s", "peak_force_n_median", "failures"):
         assert key in m
@@ -79,6 +81,12 @@ def test_eval_wrong_variant_inputs_and_missing_checkpoint(tiny_run, tmp_path):
     # a clock limit for a policy that reads no clock is refused, not silently ignored
     assert main(["eval", "--checkpoint", str(tiny_run), "--trials", "1", "--out", str(tmp_path / "o"),
                  "--clock-limit-s", "7"]) == 2
+    # the GPU is asked for, not assumed: without one a clear refusal; with one, ONNX (the CPU build) is refused
+    if not torch.cuda.is_available():
+        assert main(["eval", "--checkpoint", str(tiny_run), "--trials", "1", "--out", str(tmp_path / "o"),
+                     "--device", "cuda"]) == 2
+    assert main(["eval", "--checkpoint", str(tiny_run), "--trials", "1", "--out", str(tmp_path / "o"),
+                 "--device", "cuda", "--backend", "onnx"]) == 2
 
 
 def test_eval_with_temporal_ensembling(tiny_run, tmp_path):

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from policy_fixtures import TINY, tiny_set_args, write_dataset
 from safetensors.torch import load_file
 
@@ -110,6 +111,32 @@ def test_train_writes_run_and_loss_decreases(tiny_dataset: Path, tmp_path: Path)
     assert last["loss"] < 0.5 * first["loss"]
     assert last["l1"] < first["l1"]
     assert [r["step"] for r in _log(run) if "val_loss" in r] == [30, 60]
+
+
+def test_bf16_autocast_trains_fp32_weights(tiny_dataset: Path, tmp_path: Path) -> None:
+    """--precision bf16 (the default on a CUDA GPU): the forward pass in bfloat16, the loss, optimiser and
+    checkpoint in float32; it learns as the fp32 run does. auto on the CPU is fp32."""
+    runs = {}
+    for precision in ("bf16", "auto"):
+        run = tmp_path / precision
+        assert _train(tiny_dataset, run, "--steps", "40", "--val-every", "0", "--log-every", "5",
+                      "--precision", precision) == 0
+        runs[precision] = run
+    metrics = {k: json.loads((r / "metrics.json").read_text()) for k, r in runs.items()}
+    assert metrics["bf16"]["precision"] == "bf16" and metrics["auto"]["precision"] == "fp32"
+    weights = load_file(str(runs["bf16"] / "checkpoints" / "step_000040" / "model.safetensors"))
+    assert {str(t.dtype) for t in weights.values() if t.is_floating_point()} == {"torch.float32"}
+    rows = {k: [x for x in _log(r) if "loss" in x] for k, r in runs.items()}
+    assert rows["bf16"][-1]["loss"] < 0.5 * rows["bf16"][0]["loss"]
+    # the same batches and initial weights: the bf16 run's losses follow the fp32 run's, not merely go down
+    assert rows["bf16"][0]["loss"] == pytest.approx(rows["auto"][0]["loss"], rel=0.05)
+    assert rows["bf16"][-1]["loss"] == pytest.approx(rows["auto"][-1]["loss"], rel=0.5)
+
+
+def test_precision_is_checked_in_one_line() -> None:
+    assert train.resolve_precision("auto", torch.device("cpu")) == "fp32"
+    with pytest.raises(FilicError, match="--precision must be one of"):
+        train.resolve_precision("fp16", torch.device("cpu"))
 
 
 def test_resume_equals_uninterrupted_run(tiny_dataset: Path, tmp_path: Path) -> None:

@@ -78,9 +78,23 @@ class TrialJob:
     contact_search_m: float = 0.0  # > 0: the contact search's start radius (m; filic.control.contact_search)
     latent: str = "zero"  # the CVAE latent: "zero" (ACT) or "episode" (a draw from the prior per trial)
     clock_limit_s: float | None = None  # ``episode_time`` policies: the time they read stops here (s; None: runs on)
+    device: str = "cpu"  # where the policy runs: cpu, or cuda (the torch backend on the GPU)
 
 
 _CACHE: dict[str, Any] = {}
+DEVICES = ("cpu", "cuda")  # where ``filic eval`` runs the policy
+
+
+def check_device(device: str) -> str:
+    """``device`` for the policy if it can run there, else a one-line FilicError."""
+    if device not in DEVICES:
+        raise FilicError(f"the policy's device must be one of {', '.join(DEVICES)}, not {device!r}")
+    if device == "cuda":
+        import torch
+
+        if not torch.cuda.is_available():
+            raise FilicError("--device cuda: torch sees no CUDA GPU here; run with --device cpu")
+    return device
 
 
 def resolve_action_steps(ensemble: bool, action_steps: int | None) -> int:
@@ -96,7 +110,7 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
                   estimator: str | None = None,
                   friction_compensation: float | None = None,
                   action_steps: int | None = None, latent: str = "zero",
-                  clock_limit_s: float | None = None) -> tuple[Any, Any]:
+                  clock_limit_s: float | None = None, device: str = "cpu") -> tuple[Any, Any]:
     """The policy and its environment, cached per worker process. ``image_hw``: render at this size (a
     recording's, for ``filic dagger``) instead of the policy's input size; the policy resizes either way.
     ``friction_compensation``: the inner loop's Coulomb feed-forward (``filic.control.friction_compensation``);
@@ -107,7 +121,7 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
     torch.set_num_threads(1)
     action_steps = resolve_action_steps(ensemble, action_steps)
     key = (f"{checkpoint}|{profile}|{backend}|{ensemble}|{image_hw}|{estimator}|{friction_compensation}|{action_steps}"
-           f"|{latent}|{clock_limit_s}")
+           f"|{latent}|{clock_limit_s}|{device}")
     if _CACHE.get("key") != key:
         from filic.policy.inference import FilicPolicy
         from filic.sim.env import EnvConfig, PegInHoleEnv
@@ -117,7 +131,7 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
             _CACHE.pop("env").close()     # on another, where its GL context cannot be made current
 
         policy = FilicPolicy.load(checkpoint, backend=backend, ensemble=ensemble, action_steps=action_steps,
-                                  latent=latent, clock_limit_s=clock_limit_s)
+                                  latent=latent, clock_limit_s=clock_limit_s, device=device)
         height, width = image_hw or policy.config.image_size
         # render as the training data was rendered (checkpoints from before the settings saw point sampling and a
         # 75 deg wrist camera)
@@ -141,7 +155,8 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     """One seeded evaluation episode."""
     policy, env = worker_setup(job.checkpoint, job.profile, job.backend, job.ensemble,
                                estimator=job.estimator, friction_compensation=job.friction_compensation,
-                               action_steps=job.action_steps, latent=job.latent, clock_limit_s=job.clock_limit_s)
+                               action_steps=job.action_steps, latent=job.latent, clock_limit_s=job.clock_limit_s,
+                               device=job.device)
     obs, _ = env.reset(seed=job.seed)
     policy.reset(seed=job.seed)
     strip: list[np.ndarray] = []
@@ -266,7 +281,7 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
              execution: str = "chunk", trace_trials: tuple[int, ...] = (),
              friction_compensation: float | None = None, action_steps: int | None = None,
              estimator: str | None = None, contact_search_m: float = 0.0, latent: str = "zero",
-             clock_limit_s: float | None = None) -> dict[str, Any]:
+             clock_limit_s: float | None = None, device: str = "cpu") -> dict[str, Any]:
     """Run ``trials`` seeded trials (in ``workers`` processes); writes failures (and ``OUT/traces/`` of the
     trials in ``trace_trials``) and returns the metrics. ``friction_compensation``, ``estimator`` None: as
     recorded. ``contact_search_m`` > 0: the targets follow a spiral of this start radius (m) while the tool is
@@ -274,7 +289,8 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
     ``action_steps``: with ``chunk`` execution, the chunk's targets executed open loop per forward pass (None:
     ``DEFAULT_ACTION_STEPS``; temporal ensembling takes only 1). ``latent``: the CVAE's z, ``zero`` (ACT) or
     ``episode`` (one draw from the prior per trial, seeded by the trial's seed; ``FilicPolicy``).
-    ``clock_limit_s``: a policy trained with the episode clock reads at most this time (s; None: the true time)."""
+    ``clock_limit_s``: a policy trained with the episode clock reads at most this time (s; None: the true time).
+    ``device``: where the policy runs, ``cpu`` or ``cuda`` (each worker process on the one GPU, torch backend)."""
     checkpoint = str(checkpoint)
     from filic.policy.inference import FilicPolicy
 
@@ -282,10 +298,15 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         raise FilicError(f"unknown execution mode {execution!r} (known: {', '.join(EXECUTION_MODES)})")
     ensemble = execution == "ensemble"
     action_steps = resolve_action_steps(ensemble, action_steps)
+    device = check_device(device)
+    if device == "cuda":  # onnxruntime here is the CPU build: on the GPU the policy runs in torch
+        if backend == "onnx":
+            raise FilicError("--device cuda runs the policy in torch: use --backend torch or auto, not onnx")
+        backend = "torch"
     # clear errors now (a bad checkpoint, action steps outside the chunk, a clock limit for a policy without a
     # clock), and the ONNX export cached once
     loaded = FilicPolicy.load(checkpoint, backend=backend, ensemble=ensemble, action_steps=action_steps, latent=latent,
-                              clock_limit_s=clock_limit_s)
+                              clock_limit_s=clock_limit_s, device="cpu")  # the checks; CUDA only in the workers
     if friction_compensation is None:
         friction_compensation = recorded_friction_compensation(loaded.config.extra)
     if not 0.0 <= friction_compensation <= 1.0:
@@ -301,7 +322,7 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         raise FilicError(f"trial {bad[0]} cannot be traced: the trials are 0..{trials - 1}")
     jobs = [TrialJob(checkpoint, i, seed + i, profile, backend, ensemble, trace=i in trace_trials,
                      friction_compensation=friction_compensation, action_steps=action_steps, estimator=estimator,
-                     contact_search_m=contact_search_m, latent=latent, clock_limit_s=clock_limit_s)
+                     contact_search_m=contact_search_m, latent=latent, clock_limit_s=clock_limit_s, device=device)
             for i in range(trials)]
     t0 = time.perf_counter()
     results: list[dict[str, Any]] = []
@@ -342,6 +363,8 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         "contact_search_mm": 1000 * contact_search_m,
         "latent": latent,
         "clock_limit_s": clock_limit_s,
+        "device": device,
+        "backend": loaded.backend,
         "seconds": time.perf_counter() - t0,
         "per_trial": results,
     }
@@ -356,7 +379,11 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--workers", type=int, default=max(1, min(2, os.cpu_count() or 1)))
     parser.add_argument("--seed", type=int, default=EVAL_SEED)
     parser.add_argument("--profile", default="default")
-    parser.add_argument("--backend", default="auto", choices=["auto", "torch", "onnx"])
+    parser.add_argument("--backend", default="auto", choices=["auto", "torch", "onnx"],
+                        help="auto: onnx on the CPU, torch on a GPU")
+    parser.add_argument("--device", default="cpu", choices=DEVICES,
+                        help="where the policy runs: cpu (default; the same trials on every machine) or cuda (each "
+                             "worker on the GPU; for the paper preset)")
     parser.add_argument("--execution", default="chunk", choices=EXECUTION_MODES,
                         help="chunk: each forward pass's first --action-steps targets are executed open loop; "
                              "ensemble: ACT's temporal ensembling over all chunks that cover the tick")
@@ -399,7 +426,7 @@ def main(argv: list[str]) -> int:
                        execution=args.execution, trace_trials=trace_trials,
                        friction_compensation=args.friction_compensation, action_steps=args.action_steps,
                        estimator=args.estimator, contact_search_m=args.contact_search_mm / 1000, latent=args.latent,
-                       clock_limit_s=args.clock_limit_s)
+                       clock_limit_s=args.clock_limit_s, device=args.device)
     write_metrics(out, metrics)
     lo, hi = metrics["ci95"]
     ended = ", ".join(f"{n} {o}" for o, n in metrics["failures"]["counts"].items() if n)

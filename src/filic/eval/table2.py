@@ -210,9 +210,9 @@ def _with_ema(run: Path, metrics: dict[str, Any]) -> dict[str, Any]:
 
 def ensure_eval(run: Path, out: Path, trials: int, workers: int, execution: str = "chunk",
                 action_steps: int = DEFAULT_ACTION_STEPS, contact_search_m: float = 0.0,
-                latent: str = "zero") -> dict[str, Any]:
+                latent: str = "zero", device: str = "cpu") -> dict[str, Any]:
     """Evaluate one run on the shared seeded trials (or reuse a finished evaluation of the same execution,
-    contact search and latent)."""
+    contact search, latent and device)."""
     from filic.eval.rollout import evaluate
 
     metrics_path = out / "metrics.json"
@@ -221,11 +221,11 @@ def ensure_eval(run: Path, out: Path, trials: int, workers: int, execution: str 
         if (done.get("trials") == trials and done.get("execution", "chunk") == execution
                 and done.get("action_steps", 1) == action_steps
                 and done.get("contact_search_mm", 0.0) == 1000 * contact_search_m
-                and done.get("latent", "zero") == latent):
+                and done.get("latent", "zero") == latent and done.get("device", "cpu") == device):
             return done
     prepare_out(out)
     metrics = evaluate(run, trials, out, workers=workers, execution=execution, action_steps=action_steps,
-                       contact_search_m=contact_search_m, latent=latent)
+                       contact_search_m=contact_search_m, latent=latent, device=device)
     write_metrics(out, metrics)
     return metrics
 
@@ -605,7 +605,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                train_threads: int | None = None, block_height_mm: float | None = None,
                contact_search_mm: float = 0.0, expert_search: str | None = None,
                policy_set: tuple[str, ...] = (), compliance_decoupling: bool | None = None,
-               latent: str = "zero") -> dict[str, Any]:
+               latent: str = "zero", eval_device: str = "cpu") -> dict[str, Any]:
     t0 = time.perf_counter()
     previous = _previous_invocations(out / "metrics.json")
     _check_policy_set(out, policy_set)
@@ -634,11 +634,11 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
     for v in VARIANTS:
         names = [v + seed_suffix(k) for k in range(seeds)]
         evals = [timed(f"eval {n}", ensure_eval, out / "runs" / n, out / ev / n, trials, workers, "chunk",
-                       action_steps, 0.0, latent) for n in names]
+                       action_steps, 0.0, latent, eval_device) for n in names]
         results[v] = pool_evaluations(evals)
         if ensemble_too:
             evals = [timed(f"eval {n} (ensembling)", ensure_eval, out / "runs" / n, out / f"{ev}_ensemble" / n,
-                           trials, workers, "ensemble", 1, 0.0, latent) for n in names]
+                           trials, workers, "ensemble", 1, 0.0, latent, eval_device) for n in names]
             ensembled[v] = pool_evaluations(evals)
     searched: dict[str, Any] | None = None
     if contact_search_mm > 0:
@@ -646,7 +646,8 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
         for v in VARIANTS:
             names = [v + seed_suffix(k) for k in range(seeds)]
             evals = [timed(f"eval {n} (contact search)", ensure_eval, out / "runs" / n, out / f"{ev}_search" / n,
-                           trials, workers, "chunk", action_steps, contact_search_mm / 1000, latent) for n in names]
+                           trials, workers, "chunk", action_steps, contact_search_mm / 1000, latent, eval_device)
+                     for n in names]
             searched["results"][v] = pool_evaluations(evals)
         searched["comparisons"] = _comparisons(searched["results"])
     comparisons = _comparisons(results)
@@ -666,7 +667,8 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                                                [] if train_threads is None else ["--threads", str(train_threads)],
                                                policy_set)
                 evals.append(timed(f"eval {name}_dagger", ensure_eval, out / "runs" / f"{name}_dagger",
-                                   out / "eval" / f"{name}_dagger", trials, workers, "chunk", action_steps))
+                                   out / "eval" / f"{name}_dagger", trials, workers, "chunk", action_steps, 0.0,
+                                   "zero", eval_device))
             dagger["results"][v] = pool_evaluations(evals)
             dagger["rollout_success"][v] = rollout_success
         dagger["comparisons"] = _comparisons(dagger["results"])
@@ -703,6 +705,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                                "demonstration_landing_speed_mm_s": demo_landing,
                                "within_demonstration_time": within,
                                "paper": PAPER, "execution": "chunk", "action_steps": action_steps, "latent": latent,
+                               "eval_device": eval_device,
                                "with_temporal_ensembling": ensembled,
                                "comparisons_with_temporal_ensembling": ensembled_comparisons,
                                "with_contact_search": searched,
@@ -822,6 +825,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--steps", type=int, default=None, help="training steps per variant (default: preset's)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--eval-device", default="auto", choices=["auto", "cpu", "cuda"],
+                        help="where the evaluations run the policies: auto (default) cuda where torch sees a GPU, "
+                             "else cpu (onnx)")
     parser.add_argument("--dataset", default=None, help="use this dataset instead of collecting one")
     parser.add_argument("--image-size", default=None,
                         help="camera HxW of a collected dataset (preset default); the policies' input stays the "
@@ -893,13 +899,21 @@ def main(argv: list[str]) -> int:
 
     make_config(args.preset, **parse_set(args.set))  # unknown fields and bad values: one line, before anything
     image_size = args.image_size or ("240x320" if args.preset == "paper" else "96x128")
+    from filic.eval.rollout import check_device
+
+    eval_device = args.eval_device
+    if eval_device == "auto":
+        import torch
+
+        eval_device = "cuda" if torch.cuda.is_available() else "cpu"
+    check_device(eval_device)
     out = prepare_out(args.out)
     m = run_table2(out, args.preset, args.demos, args.trials, args.steps, args.seed, args.workers,
                    Path(args.dataset) if args.dataset else None, image_size, not args.no_ensemble_eval,
                    args.seeds, args.dagger_episodes, args.action_steps, args.command_noise_mm,
                    args.friction_compensation, args.estimator, args.train_jobs, args.train_threads,
                    args.block_height_mm, args.contact_search_mm, args.expert_search, tuple(args.set),
-                   args.decouple_compliance, args.latent)
+                   args.decouple_compliance, args.latent, eval_device)
     after = ""
     if m["dagger"]:
         after = "; after DAgger " + ", ".join(f"{v} {100 * m['dagger']['results'][v]['success_rate']:.0f}%"

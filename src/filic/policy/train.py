@@ -45,12 +45,13 @@ from filic.policy.configuration_filic import PRESETS, VARIANT_CUE_KEYS, FilicCon
 from filic.policy.dataset import ChunkDataset, StepBatchSampler, check_features, config_for_dataset, split_episodes
 from filic.policy.distributed import DistContext
 from filic.policy.ema import WeightEMA
-from filic.policy.modeling_filic import FilicModel, count_parameters
+from filic.policy.modeling_filic import FilicModel, FilicOutput, count_parameters
 from filic.settings import parse_set
 
 log = logging.getLogger(__name__)
 LOSS_WINDOW = 20  # final_train_loss = mean of the last LOSS_WINDOW step losses
 MOTION_STD_MIN_M = 1e-4  # the motion normaliser's std floor (m)
+PRECISIONS = ("auto", "fp32", "bf16")  # --precision: the forward pass's arithmetic in training
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -73,6 +74,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cue-indices", default=None, help="channels of the cue to keep, e.g. 0,1,2 (force only)")
     p.add_argument("--image-size", default=None, help="HxW override, e.g. 96x128")
     p.add_argument("--device", default="auto", help="auto | cpu | cuda")
+    p.add_argument("--precision", choices=PRECISIONS, default="auto",
+                   help="the forward pass's arithmetic: fp32, or bf16 autocast (the loss, the optimiser and the "
+                        "weights stay fp32); auto: bf16 on a CUDA GPU that supports it (with TF32 for what stays "
+                        "fp32), fp32 on the CPU, so CPU runs reproduce bit for bit")
     p.add_argument("--threads", type=int, default=None,
                    help="torch CPU threads per process (default: torch's own, all cores); the trained weights "
                         "depend on it in the last bits, so a run is reproduced with the same count")
@@ -139,6 +144,33 @@ def _check_resume_args(args: argparse.Namespace, cfg: FilicConfig) -> None:
 
 def _step_seed(seed: int, step: int, rank: int) -> int:
     return (seed * 1_000_003 + step * 131 + rank) % (2**62)
+
+
+def resolve_precision(precision: str, device: torch.device) -> str:
+    """``fp32`` or ``bf16`` for ``--precision`` on ``device`` (auto: bf16 on a CUDA GPU with bf16, else fp32)."""
+    if precision not in PRECISIONS:
+        raise FilicError(f"--precision must be one of {', '.join(PRECISIONS)}, not {precision!r}")
+    if precision == "auto":
+        return "bf16" if device.type == "cuda" and torch.cuda.is_bf16_supported() else "fp32"
+    if precision == "bf16" and device.type == "cuda" and not torch.cuda.is_bf16_supported():
+        raise FilicError(f"--precision bf16: {torch.cuda.get_device_name(device)} has no bfloat16; use fp32")
+    return precision
+
+
+def autocast(precision: str, device: torch.device) -> contextlib.AbstractContextManager[Any]:
+    """The forward pass's context for a resolved precision: bf16 autocast, or nothing for fp32."""
+    if precision == "bf16":
+        return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
+    return contextlib.nullcontext()
+
+
+def _fp32(out: FilicOutput) -> FilicOutput:
+    """A forward output in float32, so that the loss is summed in fp32 whatever the forward's precision."""
+    return FilicOutput(
+        out.actions.float(),
+        None if out.mu is None else out.mu.float(),
+        None if out.logvar is None else out.logvar.float(),
+    )
 
 
 def _to_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
@@ -323,6 +355,10 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
     ctx.barrier()
 
     model.to(ctx.device)
+    precision = resolve_precision(args.precision, ctx.device)
+    if ctx.device.type == "cuda":  # what stays fp32 (or all of it with --precision fp32) may use TF32 tensor cores
+        torch.backends.cuda.matmul.allow_tf32 = True
+        torch.backends.cudnn.allow_tf32 = True
     core = model
     ema = WeightEMA(model, cfg.ema_decay, updates=start) if cfg.ema_decay > 0 else None
     if ema is not None and served is not None:
@@ -361,7 +397,9 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
         batch = _to_device(next(batches), ctx.device)
         torch.manual_seed(_step_seed(seed, step, ctx.rank))
         batch["images"] = random_blur(random_shift(batch["images"], cfg.image_shift_px), cfg.image_blur_sigma_px)
-        losses = core.loss(net(batch, use_posterior=True), batch)
+        with autocast(precision, ctx.device):
+            out = net(batch, use_posterior=True)
+        losses = core.loss(_fp32(out), batch)
         optimizer.zero_grad(set_to_none=True)
         losses["loss"].backward()
         if cfg.grad_clip_norm:
@@ -432,6 +470,7 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
         # runs of one seed on machines with different ones can part in the last bits and then in their weights
         "cpu_capability": torch.backends.cpu.get_cpu_capability(),
         "device": str(ctx.device),
+        "precision": precision,
         "backbone_weights": cfg.backbone_weights,
         "backbone_norm": cfg.backbone_norm,
         "image_size": list(cfg.image_size),
