@@ -41,12 +41,15 @@ log "$(python -m filic eval --checkpoint "$WORK/train_$first" --trials "$TRIALS"
   --device "$device" --out "$WORK/eval" 2>&1 | tail -1) [policy on $device, $((SECONDS - t0)) s]"
 cp "$WORK/eval/metrics.json" "$OUT/eval.json"
 python - "$OUT" $PRECISIONS <<'EOF' | tee -a "$OUT/summary.txt"
-"""What the full Table II with the paper preset (3 variants x 100k steps of batch 16) takes at the measured speed:
-the samples/s of each run's second half (its first steps include the frame cache and CUDA's warm-up)."""
+"""What the full Table II's trainings with the paper preset (3 variants x the preset's steps) take at the measured
+speed: each run's second half (its first steps include the frame cache and CUDA's warm-up)."""
 import json, sys
 from pathlib import Path
+from filic.policy.configuration_filic import make_config
 out = Path(sys.argv[1])
+full = make_config("paper").steps
 for p in sys.argv[2:]:
+    batch = json.loads((out / f"train_{p}.json").read_text())["batch_size"]
     rows = [json.loads(l) for l in (out / f"train_{p}_log.jsonl").read_text().splitlines()]
     rows = [r for r in rows if "samples_per_s" in r]
     half = rows[len(rows) // 2:]
@@ -56,6 +59,6 @@ for p in sys.argv[2:]:
     steps = half[-1]["step"] - half[0]["step"]
     seconds = half[-1]["elapsed_s"] - half[0]["elapsed_s"]
     per_step = seconds / max(steps, 1)
-    print(f"{p}: {per_step * 1000:.0f} ms per step of batch 16 ({16 / per_step:.0f} samples/s); 3 x 100000 steps "
-          f"= {3 * 100000 * per_step / 3600:.1f} h of training on this device")
+    print(f"{p}: {per_step * 1000:.0f} ms per step of batch {batch} ({batch / per_step:.0f} samples/s); 3 x {full} "
+          f"steps = {3 * full * per_step / 3600:.1f} h of training on this device")
 EOF

@@ -86,12 +86,15 @@ DEVICES = ("cpu", "cuda")  # where ``filic eval`` runs the policy
 
 
 def check_device(device: str) -> str:
-    """``device`` for the policy if it can run there, else a one-line FilicError."""
+    """``device`` for the policy if it can run there, else a one-line FilicError; ``auto``: cuda where torch sees
+    a GPU, else cpu."""
+    import torch
+
+    if device == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
     if device not in DEVICES:
         raise FilicError(f"the policy's device must be one of {', '.join(DEVICES)}, not {device!r}")
     if device == "cuda":
-        import torch
-
         if not torch.cuda.is_available():
             raise FilicError("--device cuda: torch sees no CUDA GPU here; run with --device cpu")
     return device

@@ -901,12 +901,7 @@ def main(argv: list[str]) -> int:
     image_size = args.image_size or ("240x320" if args.preset == "paper" else "96x128")
     from filic.eval.rollout import check_device
 
-    eval_device = args.eval_device
-    if eval_device == "auto":
-        import torch
-
-        eval_device = "cuda" if torch.cuda.is_available() else "cpu"
-    check_device(eval_device)
+    eval_device = check_device(args.eval_device)
     out = prepare_out(args.out)
     m = run_table2(out, args.preset, args.demos, args.trials, args.steps, args.seed, args.workers,
                    Path(args.dataset) if args.dataset else None, image_size, not args.no_ensemble_eval,
