@@ -39,6 +39,7 @@ def test_table2_with_two_seeds_trains_each_variant_twice_and_pools(tmp_path: Pat
     assert f"| {m['train_threads']} |" in report  # each run's thread count in the training table
     assert any(m[v]["successes"] < 2 for v in ("pos", "pos_jt", "pos_ef")) == ("How the failures ended" in report)
     assert len(m["invocations"]) == 1 and m["with_contact_search"] is None and "contact search" not in report
+    assert m["with_clock_held"] is None and not (out / "eval_clock_held").exists()  # no clock to hold
     # again with the contact search: the finished runs and evaluations are reused, each checkpoint evaluated again
     assert cli_main([*argv, "--contact-search-mm", "1.5"]) == 0
     m = json.loads((out / "metrics.json").read_text())
@@ -76,10 +77,19 @@ def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
     argv = ["experiment", "table2", "--out", str(out), "--demos", "3", "--trials", "1", "--steps", "2",
             "--workers", "1", "--no-ensemble-eval", "--dagger-episodes", "1", "--image-size", "32x48",
             "--action-steps", "3", "--train-jobs", "1", "--train-threads", "1", "--block-height-mm", "2",
-            "--expert-search", "spiral", "--decouple-compliance", "--set", "motion_ticks=2"]
+            "--expert-search", "spiral", "--decouple-compliance", "--set", "episode_time=true",
+            "--set", "motion_ticks=2"]
     assert cli_main(argv) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["action_steps"] == 3
+    # policies with the episode clock: evaluated again with it held at the longest demonstration's time
+    held = m["with_clock_held"]
+    assert held["clock_limit_s"] == m["within_demonstration_time"]["longest_demonstration_s"]
+    for v in ("pos", "pos_jt", "pos_ef"):
+        done = json.loads((out / "eval_clock_held" / v / "metrics.json").read_text())
+        assert done["clock_limit_s"] == held["clock_limit_s"] and done["action_steps"] == 3
+        assert held["results"][v]["trials"] == 1 and 0 <= held["results"][v]["same_outcomes"] <= 1
+    assert f"## With the clock held at {held['clock_limit_s']:.2f} s" in (out / "report.md").read_text()
     assert (m["train_jobs"], m["train_threads"]) == (1, 1)
     assert "trainings of this invocation one after another, with 1 torch thread" in (out / "report.md").read_text()
     assert "the block raised or lowered within +-2 mm per episode" in (out / "report.md").read_text()
@@ -107,7 +117,8 @@ def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
     assert "first 3 actions are executed open loop" in report
     for name in ("pos", "pos_jt_dagger"):  # --set reaches every training, DAgger's too, and the report says so
         assert ckpt.load_config(ckpt.resolve(out / "runs" / name)).motion_ticks == 2
-    assert "every training with `motion_ticks=2`" in report and m["policy_set"] == ["motion_ticks=2"]
+    assert "every training with `episode_time=true`, `motion_ticks=2`" in report
+    assert m["policy_set"] == ["episode_time=true", "motion_ticks=2"]
     assert cli_main(argv) == 0  # everything reused
     assert len(json.loads((out / "metrics.json").read_text())["invocations"]) == 2
     assert cli_main(argv[:-2]) == 2  # the same OUT without the --set it was trained with: refused, nothing reused
@@ -124,7 +135,8 @@ def test_bar_chart_takes_no_successes(tmp_path: Path) -> None:
         return {"success_rate": k / 50, "ci95": list(wilson_interval(k, 50))}
 
     results = {"pos": rate(4), "pos_jt": rate(0), "pos_ef": rate(50)}
-    _bar_chart(tmp_path / "t.png", results, "t", dagger={"pos": rate(0), "pos_jt": rate(50), "pos_ef": rate(45)})
+    _bar_chart(tmp_path / "t.png", results, "t", (("after", {"pos": rate(0), "pos_jt": rate(50), "pos_ef": rate(45)}),
+                                                   ("skipped", None)))
     assert (tmp_path / "t.png").stat().st_size > 0
 
 

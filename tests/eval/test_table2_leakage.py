@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from filic.eval.table2 import _leakage_lines, heldout_r2
 
@@ -46,3 +47,20 @@ def test_pooling_several_trainings_sums_trials_and_keeps_each_seed() -> None:
     single = pool_evaluations([_eval([True, False, False, False])])
     assert single["success_rate"] == 0.25 and single["peak_force_n_median"] == 2.0
     assert seed_suffix(0) == "" and seed_suffix(2) == "_seed2"
+
+
+def test_clock_held_section_counts_trials_ending_as_with_the_running_clock() -> None:
+    from filic.eval.table2 import _comparisons, _held_lines, pool_evaluations, same_outcomes
+
+    running = [_eval([True, True, False, False]), _eval([True, False, False, False])]
+    held = [_eval([True, False, True, False]), _eval([True, False, False, False])]
+    assert same_outcomes(running, held) == 6 and same_outcomes(running, running) == 8
+    with pytest.raises(ValueError):  # evaluations of other trials cannot be compared trial by trial
+        same_outcomes(running, held[:1])
+    late = {**pool_evaluations(held), "success_times_s": [4.0, 9.5, 3.0], "same_outcomes": 6}
+    results = {"pos": late, "pos_jt": late, "pos_ef": late}
+    lines = _held_lines({"clock_limit_s": 9.4, "results": results, "comparisons": _comparisons(results)})
+    assert lines[1] == "## With the clock held at 9.40 s"
+    row = next(x for x in lines if x.startswith("| EE position |"))
+    assert "| 3/8 | 1 | 6/8 |" in row  # 3 successes, one of them after 9.40 s, 6 of 8 trials ending the same
+    assert _held_lines(None) == []

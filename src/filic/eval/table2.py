@@ -7,6 +7,12 @@ Newcombe interval for every pair; the same for the successes no later than the s
 ``filic.eval.demo_time``), ``table2.png`` and ``metrics.json``. Every stage is resumable: a dataset,
 a finished run or a finished evaluation in OUT is reused, so an interrupted experiment continues.
 
+Policies that read the episode clock (``--set episode_time=true``) are evaluated a second time on the same trials
+with the clock they read held at the longest demonstration's time (``filic eval --clock-limit-s``; OUT/eval_clock_held,
+``--no-clock-held-eval`` skips it): past every demonstration a running clock's short periods come round, and a
+success there may be the clock's; held, it can only be the observation's. The report gives both tables and how many
+trials end the same.
+
 ``--dagger-episodes N`` adds one DAgger round per training, the same for every variant (beyond the paper): the
 expert relabels N rollouts of the trained policy (``filic dagger``), a new policy is trained on the
 demonstrations plus those rollouts with the same seed and hyperparameters, and evaluated on the same trials.
@@ -210,9 +216,9 @@ def _with_ema(run: Path, metrics: dict[str, Any]) -> dict[str, Any]:
 
 def ensure_eval(run: Path, out: Path, trials: int, workers: int, execution: str = "chunk",
                 action_steps: int = DEFAULT_ACTION_STEPS, contact_search_m: float = 0.0,
-                latent: str = "zero", device: str = "cpu") -> dict[str, Any]:
+                latent: str = "zero", device: str = "cpu", clock_limit_s: float | None = None) -> dict[str, Any]:
     """Evaluate one run on the shared seeded trials (or reuse a finished evaluation of the same execution,
-    contact search, latent and device)."""
+    contact search, latent, device and clock limit)."""
     from filic.eval.rollout import evaluate
 
     metrics_path = out / "metrics.json"
@@ -221,11 +227,12 @@ def ensure_eval(run: Path, out: Path, trials: int, workers: int, execution: str 
         if (done.get("trials") == trials and done.get("execution", "chunk") == execution
                 and done.get("action_steps", 1) == action_steps
                 and done.get("contact_search_mm", 0.0) == 1000 * contact_search_m
-                and done.get("latent", "zero") == latent and done.get("device", "cpu") == device):
+                and done.get("latent", "zero") == latent and done.get("device", "cpu") == device
+                and done.get("clock_limit_s") == clock_limit_s):
             return done
     prepare_out(out)
     metrics = evaluate(run, trials, out, workers=workers, execution=execution, action_steps=action_steps,
-                       contact_search_m=contact_search_m, latent=latent, device=device)
+                       contact_search_m=contact_search_m, latent=latent, device=device, clock_limit_s=clock_limit_s)
     write_metrics(out, metrics)
     return metrics
 
@@ -258,8 +265,23 @@ def pool_evaluations(evals: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def _reads_episode_clock(run: Path) -> bool:
+    """Whether the policy trained in ``run`` reads the episode clock (``episode_time``)."""
+    from filic.policy import checkpoint as ckpt
+
+    return bool(ckpt.load_config(ckpt.resolve(run)).episode_time)
+
+
+def same_outcomes(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> int:
+    """How many trials end the same (success or failure) in two lists of evaluations (``evaluate`` results with
+    ``per_trial``) of the same trainings on the same trials."""
+    pairs = zip([t for e in a for t in e["per_trial"]], [t for e in b for t in e["per_trial"]], strict=True)
+    return sum(bool(x["success"]) == bool(y["success"]) for x, y in pairs)
+
+
 def _bar_chart(path: Path, results: dict[str, dict[str, Any]], title: str,
-               dagger: dict[str, dict[str, Any]] | None = None) -> None:
+               more: tuple[tuple[str, dict[str, dict[str, Any]] | None], ...] = ()) -> None:
+    """Our rates (Wilson 95 % bars) beside the paper's; ``more``: further (label, results) groups, None skipped."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -267,9 +289,7 @@ def _bar_chart(path: Path, results: dict[str, dict[str, Any]], title: str,
     import numpy as np
 
     x = np.arange(len(results))
-    groups = [("FILIC (this repo, simulation)", results)]
-    if dagger:
-        groups.append(("FILIC + one DAgger round", dagger))
+    groups = [("FILIC (this repo, simulation)", results), *((k, r) for k, r in more if r)]
     width = 0.8 / (len(groups) + 1)
     fig, ax = plt.subplots(figsize=(6.4, 3.8))
     for g, (label, rates) in enumerate(groups):
@@ -308,7 +328,7 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
                  leakage_search: dict[str, list[float]] | None = None,
                  demo_landing_mm_s: list[float] | None = None,
                  ensembled_comparisons: dict[str, dict[str, float]] | None = None,
-                 within: dict[str, Any] | None = None) -> Path:
+                 within: dict[str, Any] | None = None, held: dict[str, Any] | None = None) -> Path:
     """``report.md``: our table beside the paper's, intervals, tests, training figures."""
     lines = [f"# Table II in simulation\n\n{header}\n",
              "| proprioceptive input | ours: success (95% Wilson CI) | successes | paper | mean time (s) | "
@@ -331,7 +351,8 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
     lines += ["", "## Differences between variants", "",
               "| comparison | difference (pp) | 95% CI (Newcombe) | Fisher exact p |", "|---|---|---|---|"]
     lines += _comparison_rows(comparisons)
-    lines += _within_lines(within)
+    lines += _within_lines(within, held is not None)
+    lines += _held_lines(held)
     lines += _failure_lines(results)
     lines += _landing_lines(results, demo_landing_mm_s)
     if dagger:
@@ -443,8 +464,9 @@ def within_demonstration_time(demo_times_s: list[float], results: dict[str, dict
     return out
 
 
-def _within_lines(within: dict[str, Any] | None) -> list[str]:
-    """The report's section on the successes that come after every demonstration had ended."""
+def _within_lines(within: dict[str, Any] | None, held_too: bool = False) -> list[str]:
+    """The report's section on the successes that come after every demonstration had ended (``held_too``: the
+    report also has the evaluation with the clock held there, which tells whether they are the clock's)."""
     if not within:
         return []
     limit = within["longest_demonstration_s"]
@@ -453,7 +475,8 @@ def _within_lines(within: dict[str, Any] | None) -> list[str]:
              f"The demonstrations insert in {median:.2f} s (median; 90th percentile {p90:.2f} s, the longest "
              f"{limit:.2f} s). A success after {limit:.2f} s is behaviour at a time no training frame had; with the "
              "episode clock (`episode_time`) its shorter periods have come round by then, so such successes may be "
-             "the clock's and not the observation's (`filic/eval/demo_time.py`).", "",
+             "the clock's and not the observation's (`filic/eval/demo_time.py`)"
+             + ("; the next section holds the clock there to tell." if held_too else "."), "",
              f"| execution | proprioceptive input | successes by {limit:.2f} s (95% CI) | successes after |",
              "|---|---|---|---|"]
     for name, words in (("chunk", "chunks"), ("ensemble", "temporal ensembling")):
@@ -466,6 +489,27 @@ def _within_lines(within: dict[str, Any] | None) -> list[str]:
             lines += ["", f"| comparison by {limit:.2f} s, {words} | difference (pp) | 95% CI (Newcombe) | "
                       "Fisher exact p |", "|---|---|---|---|", *_comparison_rows(within[name]["comparisons"])]
     return lines
+
+
+def _held_lines(held: dict[str, Any] | None) -> list[str]:
+    """The report's section on the same checkpoints with the episode clock held at the longest demonstration's
+    time (``filic eval --clock-limit-s``)."""
+    if not held:
+        return []
+    limit = held["clock_limit_s"]
+    lines = ["", f"## With the clock held at {limit:.2f} s", "",
+             "The policies read the episode clock (`episode_time`). Here the same checkpoints run the same trials "
+             f"with the time they read held at {limit:.2f} s, the longest demonstration's, once past it (`filic eval "
+             "--clock-limit-s`): a success after it no longer comes from the clock coming round, only from what the "
+             "policy observes.", "",
+             f"| proprioceptive input | success, clock held (95% CI) | successes | of them after {limit:.2f} s | "
+             "trials ending as with the running clock | paper |", "|---|---|---|---|---|---|"]
+    for v, r in held["results"].items():
+        after = sum(t > limit + 1e-9 for t in r["success_times_s"])
+        lines.append(f"| {LABELS[v]} | {_rate_cell(r)} | {r['successes']}/{r['trials']} | {after} | "
+                     f"{r['same_outcomes']}/{r['trials']} | {PAPER[v]:.1f}% |")
+    return [*lines, "", "| comparison, clock held | difference (pp) | 95% CI (Newcombe) | Fisher exact p |",
+            "|---|---|---|---|", *_comparison_rows(held["comparisons"])]
 
 
 def _landing_lines(results: dict[str, dict[str, Any]], demo_speeds: list[float] | None) -> list[str]:
@@ -605,7 +649,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                train_threads: int | None = None, block_height_mm: float | None = None,
                contact_search_mm: float = 0.0, expert_search: str | None = None,
                policy_set: tuple[str, ...] = (), compliance_decoupling: bool | None = None,
-               latent: str = "zero", eval_device: str = "cpu") -> dict[str, Any]:
+               latent: str = "zero", eval_device: str = "cpu", clock_held: bool = True) -> dict[str, Any]:
     t0 = time.perf_counter()
     previous = _previous_invocations(out / "metrics.json")
     _check_policy_set(out, policy_set)
@@ -630,11 +674,12 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
     runs = timed("train", ensure_runs, data_root, out / "runs", specs, preset, steps, jobs, train_threads,
                  policy_set)
     results, ensembled = {}, {}
+    chunk_evals: dict[str, list[dict[str, Any]]] = {}
     ev = "eval" if latent == "zero" else f"eval_latent_{latent}"  # each latent's evaluations kept apart
     for v in VARIANTS:
         names = [v + seed_suffix(k) for k in range(seeds)]
-        evals = [timed(f"eval {n}", ensure_eval, out / "runs" / n, out / ev / n, trials, workers, "chunk",
-                       action_steps, 0.0, latent, eval_device) for n in names]
+        evals = chunk_evals[v] = [timed(f"eval {n}", ensure_eval, out / "runs" / n, out / ev / n, trials, workers,
+                                        "chunk", action_steps, 0.0, latent, eval_device) for n in names]
         results[v] = pool_evaluations(evals)
         if ensemble_too:
             evals = [timed(f"eval {n} (ensembling)", ensure_eval, out / "runs" / n, out / f"{ev}_ensemble" / n,
@@ -650,6 +695,20 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                      for n in names]
             searched["results"][v] = pool_evaluations(evals)
         searched["comparisons"] = _comparisons(searched["results"])
+    from filic.data.lerobot import LeRobotDataset
+
+    demo_data = LeRobotDataset.open(data_root)
+    demo_times = demonstration_end_times(demo_data)
+    held: dict[str, Any] | None = None
+    if clock_held and demo_times and _reads_episode_clock(out / "runs" / specs[0][0]):
+        limit = max(demo_times)
+        held = {"clock_limit_s": limit, "results": {}}
+        for v in VARIANTS:
+            names = [v + seed_suffix(k) for k in range(seeds)]
+            evals = [timed(f"eval {n} (clock held)", ensure_eval, out / "runs" / n, out / f"{ev}_clock_held" / n,
+                           trials, workers, "chunk", action_steps, 0.0, latent, eval_device, limit) for n in names]
+            held["results"][v] = {**pool_evaluations(evals), "same_outcomes": same_outcomes(chunk_evals[v], evals)}
+        held["comparisons"] = _comparisons(held["results"])
     comparisons = _comparisons(results)
     ensembled_comparisons = _comparisons(ensembled) if ensembled else None
     dagger: dict[str, Any] | None = None
@@ -673,11 +732,8 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
             dagger["rollout_success"][v] = rollout_success
         dagger["comparisons"] = _comparisons(dagger["results"])
     leak, leak_search = cue_leakage(data_root, seed)
-    from filic.data.lerobot import LeRobotDataset
-
-    demo_data = LeRobotDataset.open(data_root)
     demo_landing = demonstration_landings(demo_data)
-    within = within_demonstration_time(demonstration_end_times(demo_data), results, ensembled)
+    within = within_demonstration_time(demo_times, results, ensembled)
     seconds = time.perf_counter() - t0
     invocations = [*previous, {"seconds": round(seconds, 1), "stages": stage_s}]
     ran = ", ".join(f"{k} {v / 60:.1f}" for k, v in stage_s.items() if v >= 1.0) or "nothing (all reused)"
@@ -695,9 +751,10 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
               f"Wall time of this invocation: {seconds / 60:.1f} min (minutes per stage: {ran}; stages already "
               f"finished in OUT are reused).{history}")
     _bar_chart(out / "table2.png", results, f"Table II in simulation ({preset} preset, {trials} trials each)",
-               dagger["results"] if dagger else None)
+               (("FILIC, clock held at the demonstrations' end", held["results"] if held else None),
+                ("FILIC + one DAgger round", dagger["results"] if dagger else None)))
     write_report(out, results, comparisons, header, runs, ensembled, leak, dagger, action_steps, searched,
-                 leak_search, demo_landing, ensembled_comparisons, within)
+                 leak_search, demo_landing, ensembled_comparisons, within, held)
     metrics: dict[str, Any] = {**results, "demos": collection.get("episodes"), "preset": preset,
                                "comparisons": comparisons, "trials": trials, "seeds": seeds, "seconds": seconds,
                                "invocations": invocations, "cue_leakage_r2": leak,
@@ -709,6 +766,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                                "with_temporal_ensembling": ensembled,
                                "comparisons_with_temporal_ensembling": ensembled_comparisons,
                                "with_contact_search": searched,
+                               "with_clock_held": held,
                                "train_jobs": jobs,
                                "train_threads": train_threads, "policy_set": list(policy_set),
                                "dagger": dagger}
@@ -880,6 +938,9 @@ def main(argv: list[str]) -> int:
                              "OUT/eval_latent_episode); the recording and trainings in OUT are reused")
     parser.add_argument("--no-ensemble-eval", action="store_true",
                         help="skip the second evaluation with ACT's temporal ensembling")
+    parser.add_argument("--no-clock-held-eval", action="store_true",
+                        help="with policies that read the episode clock (--set episode_time=true), skip the "
+                             "evaluation with the clock held at the longest demonstration's time (OUT/eval_clock_held)")
     args = parser.parse_args(argv)
     chunk = make_config(args.preset).chunk_size
     if not 1 <= args.action_steps <= chunk:
@@ -908,10 +969,13 @@ def main(argv: list[str]) -> int:
                    args.seeds, args.dagger_episodes, args.action_steps, args.command_noise_mm,
                    args.friction_compensation, args.estimator, args.train_jobs, args.train_threads,
                    args.block_height_mm, args.contact_search_mm, args.expert_search, tuple(args.set),
-                   args.decouple_compliance, args.latent, eval_device)
+                   args.decouple_compliance, args.latent, eval_device, not args.no_clock_held_eval)
     after = ""
+    if m["with_clock_held"]:
+        after += f"; clock held at {m['with_clock_held']['clock_limit_s']:.2f} s " + ", ".join(
+            f"{v} {100 * m['with_clock_held']['results'][v]['success_rate']:.0f}%" for v in VARIANTS)
     if m["dagger"]:
-        after = "; after DAgger " + ", ".join(f"{v} {100 * m['dagger']['results'][v]['success_rate']:.0f}%"
+        after += "; after DAgger " + ", ".join(f"{v} {100 * m['dagger']['results'][v]['success_rate']:.0f}%"
                                               for v in VARIANTS)
     summary("table2: " + ", ".join(f"{v} {100 * m[v]['success_rate']:.0f}%" for v in VARIANTS) + after
             + f" (paper 68/80/90%) in {m['seconds'] / 60:.1f} min -> {out}/report.md")
