@@ -64,3 +64,19 @@ def test_clock_held_section_counts_trials_ending_as_with_the_running_clock() -> 
     row = next(x for x in lines if x.startswith("| EE position |"))
     assert "| 3/8 | 1 | 6/8 |" in row  # 3 successes, one of them after 9.40 s, 6 of 8 trials ending the same
     assert _held_lines(None) == []
+
+
+def test_comparisons_of_several_seeds_give_each_seeds_difference() -> None:
+    from filic.eval.table2 import _comparison_rows, _comparisons, pool_evaluations
+
+    def pooled(*outcomes: int) -> dict:
+        return pool_evaluations([_eval([True] * k + [False] * (10 - k)) for k in outcomes])
+
+    results = {"pos": pooled(4, 10), "pos_jt": pooled(6, 9), "pos_ef": pooled(9, 10)}
+    c = _comparisons(results)["pos_ef vs pos"]
+    assert c["difference"] == pytest.approx(0.25) and c["per_seed_difference"] == pytest.approx([0.5, 0.0])
+    rows = _comparison_rows(_comparisons(results))
+    assert rows[0].startswith("| pos_jt vs pos | +5.0 (per seed +20, -10) |")
+    single = {v: pool_evaluations([_eval([True] * 5 + [False] * 5)]) for v in ("pos", "pos_jt", "pos_ef")}
+    assert "per_seed_difference" not in _comparisons(single)["pos_ef vs pos"]
+    assert "per seed" not in _comparison_rows(_comparisons(single))[0]

@@ -430,18 +430,30 @@ def _search_lines(searched: dict[str, Any]) -> list[str]:
     return lines
 
 
-def _comparison_rows(comparisons: dict[str, dict[str, float]]) -> list[str]:
-    """Table rows: comparison, difference (pp), Newcombe 95 % interval, Fisher's exact p."""
-    return [f"| {name} | {100 * c['difference']:+.1f} | {100 * c['ci95_low']:+.1f} to {100 * c['ci95_high']:+.1f} "
-            f"| {c['fisher_p']:.3f} |" for name, c in comparisons.items()]
+def _comparison_rows(comparisons: dict[str, dict[str, Any]]) -> list[str]:
+    """Table rows: comparison, difference (pp; with several training seeds each seed's own too), Newcombe 95 %
+    interval, Fisher's exact p."""
+    rows = []
+    for name, c in comparisons.items():
+        per_seed = c.get("per_seed_difference") or []
+        seeds = f" (per seed {', '.join(f'{100 * d:+.0f}' for d in per_seed)})" if len(per_seed) > 1 else ""
+        rows.append(f"| {name} | {100 * c['difference']:+.1f}{seeds} | {100 * c['ci95_low']:+.1f} to "
+                    f"{100 * c['ci95_high']:+.1f} | {c['fisher_p']:.3f} |")
+    return rows
 
 
-def _comparisons(results: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:
-    """Every pair of variants: difference, Newcombe interval, Fisher's exact p."""
-    out = {}
+def _comparisons(results: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Every pair of variants: difference, Newcombe interval, Fisher's exact p over the pooled trials; with several
+    training seeds (``pool_evaluations``' ``per_seed``) also each seed's difference, since the pooled interval
+    ignores the variance between trainings."""
+    out: dict[str, dict[str, Any]] = {}
     for a, b in (("pos", "pos_jt"), ("pos", "pos_ef"), ("pos_jt", "pos_ef")):
         ra, rb = results[a], results[b]
         out[f"{b} vs {a}"] = compare_rates(ra["successes"], ra["trials"], rb["successes"], rb["trials"])
+        sa, sb = ra.get("per_seed") or [], rb.get("per_seed") or []
+        if len(sa) > 1 and len(sa) == len(sb):
+            out[f"{b} vs {a}"]["per_seed_difference"] = [y["successes"] / y["trials"] - x["successes"] / x["trials"]
+                                                         for x, y in zip(sa, sb, strict=True)]
     return out
 
 
