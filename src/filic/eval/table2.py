@@ -517,7 +517,7 @@ def _held_lines(held: dict[str, Any] | None) -> list[str]:
              f"| proprioceptive input | success, clock held (95% CI) | successes | of them after {limit:.2f} s | "
              "trials ending as with the running clock | paper |", "|---|---|---|---|---|---|"]
     for v, r in held["results"].items():
-        after = sum(t > limit + 1e-9 for t in r["success_times_s"])
+        after = split_successes(r["success_times_s"], r["trials"], limit)["successes_after"]
         lines.append(f"| {LABELS[v]} | {_rate_cell(r)} | {r['successes']}/{r['trials']} | {after} | "
                      f"{r['same_outcomes']}/{r['trials']} | {PAPER[v]:.1f}% |")
     return [*lines, "", "| comparison, clock held | difference (pp) | 95% CI (Newcombe) | Fisher exact p |",
@@ -685,27 +685,29 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
         train_threads = threads_per_job(jobs)
     runs = timed("train", ensure_runs, data_root, out / "runs", specs, preset, steps, jobs, train_threads,
                  policy_set)
+    ev = "eval" if latent == "zero" else f"eval_latent_{latent}"  # each latent's evaluations kept apart
+
+    def evaluate_seeds(v: str, what: str, folder: str, execution: str = "chunk", steps: int = action_steps,
+                       search_m: float = 0.0, clock_limit_s: float | None = None) -> list[dict[str, Any]]:
+        """Every training seed of variant ``v`` evaluated (or reused) into ``OUT/folder``; ``what``: the stage's
+        words after its name."""
+        names = [v + seed_suffix(k) for k in range(seeds)]
+        return [timed(f"eval {n}{what}", ensure_eval, out / "runs" / n, out / folder / n, trials, workers, execution,
+                      steps, search_m, latent, eval_device, clock_limit_s) for n in names]
+
     results, ensembled = {}, {}
     chunk_evals: dict[str, list[dict[str, Any]]] = {}
-    ev = "eval" if latent == "zero" else f"eval_latent_{latent}"  # each latent's evaluations kept apart
     for v in VARIANTS:
-        names = [v + seed_suffix(k) for k in range(seeds)]
-        evals = chunk_evals[v] = [timed(f"eval {n}", ensure_eval, out / "runs" / n, out / ev / n, trials, workers,
-                                        "chunk", action_steps, 0.0, latent, eval_device) for n in names]
-        results[v] = pool_evaluations(evals)
+        chunk_evals[v] = evaluate_seeds(v, "", ev)
+        results[v] = pool_evaluations(chunk_evals[v])
         if ensemble_too:
-            evals = [timed(f"eval {n} (ensembling)", ensure_eval, out / "runs" / n, out / f"{ev}_ensemble" / n,
-                           trials, workers, "ensemble", 1, 0.0, latent, eval_device) for n in names]
-            ensembled[v] = pool_evaluations(evals)
+            ensembled[v] = pool_evaluations(evaluate_seeds(v, " (ensembling)", f"{ev}_ensemble", "ensemble", 1))
     searched: dict[str, Any] | None = None
     if contact_search_mm > 0:
-        searched = {"amplitude_mm": contact_search_mm, "results": {}}
-        for v in VARIANTS:
-            names = [v + seed_suffix(k) for k in range(seeds)]
-            evals = [timed(f"eval {n} (contact search)", ensure_eval, out / "runs" / n, out / f"{ev}_search" / n,
-                           trials, workers, "chunk", action_steps, contact_search_mm / 1000, latent, eval_device)
-                     for n in names]
-            searched["results"][v] = pool_evaluations(evals)
+        search_m = contact_search_mm / 1000
+        searched = {"amplitude_mm": contact_search_mm, "results": {
+            v: pool_evaluations(evaluate_seeds(v, " (contact search)", f"{ev}_search", search_m=search_m))
+            for v in VARIANTS}}
         searched["comparisons"] = _comparisons(searched["results"])
     from filic.data.lerobot import LeRobotDataset
 
@@ -716,9 +718,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
         limit = max(demo_times)
         held = {"clock_limit_s": limit, "results": {}}
         for v in VARIANTS:
-            names = [v + seed_suffix(k) for k in range(seeds)]
-            evals = [timed(f"eval {n} (clock held)", ensure_eval, out / "runs" / n, out / f"{ev}_clock_held" / n,
-                           trials, workers, "chunk", action_steps, 0.0, latent, eval_device, limit) for n in names]
+            evals = evaluate_seeds(v, " (clock held)", f"{ev}_clock_held", clock_limit_s=limit)
             held["results"][v] = {**pool_evaluations(evals), "same_outcomes": same_outcomes(chunk_evals[v], evals)}
         held["comparisons"] = _comparisons(held["results"])
     comparisons = _comparisons(results)
