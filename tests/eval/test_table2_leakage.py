@@ -80,3 +80,24 @@ def test_comparisons_of_several_seeds_give_each_seeds_difference() -> None:
     single = {v: pool_evaluations([_eval([True] * 5 + [False] * 5)]) for v in ("pos", "pos_jt", "pos_ef")}
     assert "per_seed_difference" not in _comparisons(single)["pos_ef vs pos"]
     assert "per seed" not in _comparison_rows(_comparisons(single))[0]
+
+
+def test_comparisons_of_several_seeds_are_stratified_by_seed_in_the_report() -> None:
+    from filic.eval.table2 import _comparisons, _held_lines, _stratified_lines, pool_evaluations
+
+    def pooled(*outcomes: int) -> dict:
+        return pool_evaluations([_eval([True] * k + [False] * (10 - k)) for k in outcomes])
+
+    results = {"pos": pooled(4, 10, 10), "pos_jt": pooled(6, 9, 10), "pos_ef": pooled(9, 10, 10)}
+    c = _comparisons(results)["pos_ef vs pos"]
+    assert c["stratified"]["difference"] == pytest.approx(0.5 / 3)  # equal arms: the seeds' mean difference
+    assert c["between_seeds"]["mean"] == pytest.approx(0.5 / 3)
+    assert c["between_seeds"]["ci95_low"] < c["stratified"]["ci95_low"]  # trainings as units: wider, 3 of them
+    lines = _stratified_lines(_comparisons(results))
+    row = next(x for x in lines if x.startswith("| pos_ef vs pos |"))
+    assert row.startswith("| pos_ef vs pos | +16.7 |") and "3 seeds" in lines[3]
+    held = _held_lines({"clock_limit_s": 9.4, "results": {v: {**r, "same_outcomes": 30} for v, r in results.items()},
+                        "comparisons": _comparisons(results)})
+    assert any("stratified by training seed" in x and "clock held" in x for x in held)
+    single = {v: pool_evaluations([_eval([True] * 5 + [False] * 5)]) for v in ("pos", "pos_jt", "pos_ef")}
+    assert "stratified" not in _comparisons(single)["pos_ef vs pos"] and _stratified_lines(_comparisons(single)) == []

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
-from scipy.stats import fisher_exact, norm
+from scipy.stats import chi2, fisher_exact, norm, t
 
 
 def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -29,3 +30,47 @@ def compare_rates(s_a: int, n_a: int, s_b: int, n_b: int) -> dict[str, float]:
     high = diff + math.sqrt((ub - pb) ** 2 + (pa - la) ** 2)
     _, p_value = fisher_exact([[s_b, n_b - s_b], [s_a, n_a - s_a]])
     return {"difference": diff, "ci95_low": low, "ci95_high": high, "fisher_p": float(p_value)}
+
+
+def stratified_comparison(strata: Sequence[tuple[int, int, int, int]]) -> dict[str, float]:
+    """Difference b - a over strata (e.g. training seeds), each ``(s_a, n_a, s_b, n_b)``: the Mantel-Haenszel risk
+    difference with Sato's variance (a 95 % Wald interval) and the continuity-corrected Cochran-Mantel-Haenszel p.
+
+    Each stratum keeps its own level (a seed where every variant succeeds adds no evidence either way, instead of
+    diluting the others' as pooling does); the trials within a stratum are still taken as independent."""
+    if not strata or any(n_a <= 0 or n_b <= 0 or not (0 <= s_a <= n_a and 0 <= s_b <= n_b)
+                         for s_a, n_a, s_b, n_b in strata):
+        raise ValueError(f"strata must be (s_a, n_a, s_b, n_b) with 0 <= s <= n and n > 0, got {list(strata)}")
+    num = weight = p_sum = q_sum = observed = expected = variance = 0.0
+    for s_a, n_a, s_b, n_b in strata:
+        n = n_a + n_b
+        num += (s_b * n_a - s_a * n_b) / n
+        weight += n_a * n_b / n
+        p_sum += (n_b * n_b * s_a - n_a * n_a * s_b + n_a * n_b * (n_a - n_b) / 2) / (n * n)
+        q_sum += (s_b * (n_a - s_a) + s_a * (n_b - s_b)) / (2 * n)
+        successes = s_a + s_b
+        observed += s_b
+        expected += n_b * successes / n
+        if n > 1:
+            variance += n_a * n_b * successes * (n - successes) / (n * n * (n - 1))
+    diff = num / weight
+    half = float(norm.ppf(0.975)) * math.sqrt(max(diff * p_sum + q_sum, 0.0)) / weight
+    if variance > 0:
+        statistic = max(abs(observed - expected) - 0.5, 0.0) ** 2 / variance
+        p_value = float(chi2.sf(statistic, 1))
+    else:  # every stratum all successes or all failures: no evidence of a difference
+        p_value = 1.0
+    return {"difference": diff, "ci95_low": max(diff - half, -1.0), "ci95_high": min(diff + half, 1.0),
+            "cmh_p": p_value}
+
+
+def between_seeds_interval(differences: Sequence[float]) -> dict[str, float]:
+    """Mean of per-training differences with a Student-t 95 % interval: the trainings, not the trials, as the
+    units (wide with few seeds, as it should be); needs two or more."""
+    k = len(differences)
+    if k < 2:
+        raise ValueError(f"a between-seeds interval needs two or more differences, got {k}")
+    mean = sum(differences) / k
+    sd = math.sqrt(sum((d - mean) ** 2 for d in differences) / (k - 1))
+    half = float(t.ppf(0.975, k - 1)) * sd / math.sqrt(k)
+    return {"mean": mean, "ci95_low": mean - half, "ci95_high": mean + half}

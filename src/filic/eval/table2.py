@@ -54,7 +54,7 @@ from filic.estimation.estimators import METHODS
 from filic.eval.demo_time import demonstration_end_times, split_successes
 from filic.eval.landing import demonstration_landings
 from filic.eval.rollout import DEFAULT_ACTION_STEPS
-from filic.eval.stats import compare_rates
+from filic.eval.stats import between_seeds_interval, compare_rates, stratified_comparison
 from filic.outputs import prepare_out, summary, write_json, write_metrics
 from filic.policy.configuration_filic import LATENT_MODES, make_config
 from filic.teleop.expert import EXPERT_SEARCHES
@@ -351,6 +351,7 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
     lines += ["", "## Differences between variants", "",
               "| comparison | difference (pp) | 95% CI (Newcombe) | Fisher exact p |", "|---|---|---|---|"]
     lines += _comparison_rows(comparisons)
+    lines += _stratified_lines(comparisons)
     lines += _within_lines(within, held is not None)
     lines += _held_lines(held)
     lines += _failure_lines(results)
@@ -452,9 +453,32 @@ def _comparisons(results: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]
         out[f"{b} vs {a}"] = compare_rates(ra["successes"], ra["trials"], rb["successes"], rb["trials"])
         sa, sb = ra.get("per_seed") or [], rb.get("per_seed") or []
         if len(sa) > 1 and len(sa) == len(sb):
-            out[f"{b} vs {a}"]["per_seed_difference"] = [y["successes"] / y["trials"] - x["successes"] / x["trials"]
-                                                         for x, y in zip(sa, sb, strict=True)]
+            strata = [(x["successes"], x["trials"], y["successes"], y["trials"]) for x, y in zip(sa, sb, strict=True)]
+            differences = [s_b / n_b - s_a / n_a for s_a, n_a, s_b, n_b in strata]
+            out[f"{b} vs {a}"].update(per_seed_difference=differences, stratified=stratified_comparison(strata),
+                                      between_seeds=between_seeds_interval(differences))
     return out
+
+
+def _stratified_lines(comparisons: dict[str, dict[str, Any]], what: str = "") -> list[str]:
+    """With several training seeds: each comparison stratified by seed (Mantel-Haenszel difference, Sato interval,
+    CMH p) and with the trainings as the units (mean of the seeds' differences, t interval); [] with one seed."""
+    rows = [(name, c) for name, c in comparisons.items() if c.get("stratified")]
+    if not rows:
+        return []
+    seeds = len(rows[0][1]["per_seed_difference"])
+    lines = ["", f"The same comparisons{what} stratified by training seed: the Mantel-Haenszel difference keeps each "
+             "seed's own level (a seed where every variant succeeds adds no evidence, rather than diluting the "
+             f"others'); the last column takes the {seeds} trainings, not the trials, as the units, so its interval "
+             "includes the variance between trainings.", "",
+             "| comparison | Mantel-Haenszel difference (pp) | 95% CI (Sato) | CMH p | mean of the seeds' differences, "
+             f"t 95% CI ({seeds} seeds) |", "|---|---|---|---|---|"]
+    for name, c in rows:
+        m, b = c["stratified"], c["between_seeds"]
+        lines.append(f"| {name} | {100 * m['difference']:+.1f} | {100 * m['ci95_low']:+.1f} to "
+                     f"{100 * m['ci95_high']:+.1f} | {m['cmh_p']:.3f} | {100 * b['mean']:+.1f} "
+                     f"({100 * b['ci95_low']:+.1f} to {100 * b['ci95_high']:+.1f}) |")
+    return lines
 
 
 def within_demonstration_time(demo_times_s: list[float], results: dict[str, dict[str, Any]],
@@ -521,7 +545,8 @@ def _held_lines(held: dict[str, Any] | None) -> list[str]:
         lines.append(f"| {LABELS[v]} | {_rate_cell(r)} | {r['successes']}/{r['trials']} | {after} | "
                      f"{r['same_outcomes']}/{r['trials']} | {PAPER[v]:.1f}% |")
     return [*lines, "", "| comparison, clock held | difference (pp) | 95% CI (Newcombe) | Fisher exact p |",
-            "|---|---|---|---|", *_comparison_rows(held["comparisons"])]
+            "|---|---|---|---|", *_comparison_rows(held["comparisons"]),
+            *_stratified_lines(held["comparisons"], " with the clock held")]
 
 
 def _landing_lines(results: dict[str, dict[str, Any]], demo_speeds: list[float] | None) -> list[str]:
