@@ -928,7 +928,8 @@ def main(argv: list[str]) -> int:
                         help="camera HxW of a collected dataset (preset default); the policies' input stays the "
                         "preset's unless --set 'image_size=[H,W]'")
     parser.add_argument("--seeds", type=int, default=1,
-                        help="training seeds per variant (seed, seed+1, ...); their trials are pooled")
+                        help="training seeds per variant (seed, seed+1, ...); their trials are pooled, and each "
+                             "comparison is also stratified by seed (Mantel-Haenszel, CMH) and over the seeds (t)")
     parser.add_argument("--dagger-episodes", type=int, default=0,
                         help="one DAgger round per training with this many relabelled rollouts (0: the paper's "
                              "protocol, demonstrations only)")
