@@ -35,6 +35,8 @@ def test_table2_with_two_seeds_trains_each_variant_twice_and_pools(tmp_path: Pat
     assert "per seed" in report and "What each cue reveals" in report and "| weight EMA decay |" in report
     assert any(x.startswith("| pos_ef vs pos | ") and "(per seed " in x for x in report.splitlines())
     assert len(m["comparisons"]["pos_ef vs pos"]["per_seed_difference"]) == 2
+    assert set(m["comparisons"]["pos_ef vs pos"]["stratified"]) == {"difference", "ci95_low", "ci95_high", "cmh_p"}
+    assert "stratified by training seed" in report and "t 95% CI (2 seeds)" in report
     assert "trainings of this invocation 3 side by side" in report
     within = m["within_demonstration_time"]  # the toy demonstrations' longest time against the trials'
     assert within["chunk"]["variants"]["pos"]["trials"] == 2 and "## Within the demonstrations' time" in report
