@@ -36,8 +36,10 @@ def stratified_comparison(strata: Sequence[tuple[int, int, int, int]]) -> dict[s
     """Difference b - a over strata (e.g. training seeds), each ``(s_a, n_a, s_b, n_b)``: the Mantel-Haenszel risk
     difference with Sato's variance (a 95 % Wald interval) and the continuity-corrected Cochran-Mantel-Haenszel p.
 
-    Each stratum keeps its own level (a seed where every variant succeeds adds no evidence either way, instead of
-    diluting the others' as pooling does); the trials within a stratum are still taken as independent."""
+    The test compares the variants within each stratum, each at its own level: a stratum where both succeed (or
+    fail) every time adds nothing to it, where a test of the pooled trials counts it against a difference. The
+    difference is the strata's weighted mean difference (equal arms: their plain mean). The trials within a
+    stratum are still taken as independent."""
     if not strata or any(n_a <= 0 or n_b <= 0 or not (0 <= s_a <= n_a and 0 <= s_b <= n_b)
                          for s_a, n_a, s_b, n_b in strata):
         raise ValueError(f"strata must be (s_a, n_a, s_b, n_b) with 0 <= s <= n and n > 0, got {list(strata)}")

@@ -467,10 +467,11 @@ def _stratified_lines(comparisons: dict[str, dict[str, Any]], what: str = "") ->
     if not rows:
         return []
     seeds = len(rows[0][1]["per_seed_difference"])
-    lines = ["", f"The same comparisons{what} stratified by training seed: the Mantel-Haenszel difference keeps each "
-             "seed's own level (a seed where every variant succeeds adds no evidence, rather than diluting the "
-             f"others'); the last column takes the {seeds} trainings, not the trials, as the units, so its interval "
-             "includes the variance between trainings.", "",
+    lines = ["", f"The same comparisons{what} stratified by training seed: the Cochran-Mantel-Haenszel test compares "
+             "the variants within each seed, at that seed's own level (a seed where both succeed every time adds "
+             "nothing to it), and the Mantel-Haenszel difference is the seeds' weighted mean difference; the last "
+             f"column takes the {seeds} trainings, not the trials, as the units, so its interval includes the "
+             "variance between trainings.", "",
              "| comparison | Mantel-Haenszel difference (pp) | 95% CI (Sato) | CMH p | mean of the seeds' differences, "
              f"t 95% CI ({seeds} seeds) |", "|---|---|---|---|---|"]
     for name, c in rows:
