@@ -54,6 +54,7 @@ def test_table2_with_two_seeds_trains_each_variant_twice_and_pools(tmp_path: Pat
     assert json.loads((out / "eval_search" / "pos_jt_seed1" / "metrics.json").read_text())["contact_search_mm"] == 1.5
     report = (out / "report.md").read_text()
     assert "with the contact search (1.5 mm, beyond the paper)" in report and "comparison, with the search" in report
+    assert "The same comparisons with the search stratified by training seed" in report
     # again with a drawn latent: evaluated apart (OUT/eval_latent_episode), the z = 0 evaluations kept
     zero = (out / "eval" / "pos" / "metrics.json").read_text()
     assert cli_main([*argv, "--latent", "episode"]) == 0

@@ -348,10 +348,7 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
         lines += _ensemble_lines(ensembled, ensembled_comparisons, action_steps)
     if searched:
         lines += _search_lines(searched)
-    lines += ["", "## Differences between variants", "",
-              "| comparison | difference (pp) | 95% CI (Newcombe) | Fisher exact p |", "|---|---|---|---|"]
-    lines += _comparison_rows(comparisons)
-    lines += _stratified_lines(comparisons)
+    lines += ["", "## Differences between variants", "", *_comparison_table("comparison", comparisons)]
     lines += _within_lines(within, held is not None)
     lines += _held_lines(held)
     lines += _failure_lines(results)
@@ -395,9 +392,7 @@ def _dagger_lines(results: dict[str, dict[str, Any]], dagger: dict[str, Any]) ->
         lines.append(f"| {LABELS[v]} | {_rate_cell(r)} | {r['successes']}/{r['trials']} | {rollouts} | "
                      f"{100 * c['difference']:+.1f} ({100 * c['ci95_low']:+.1f} to {100 * c['ci95_high']:+.1f}), "
                      f"p = {c['fisher_p']:.3f} |")
-    lines += ["", "| comparison after DAgger | difference (pp) | 95% CI (Newcombe) | Fisher exact p |",
-              "|---|---|---|---|"]
-    return lines + _comparison_rows(dagger["comparisons"])
+    return [*lines, "", *_comparison_table("comparison after DAgger", dagger["comparisons"], " after DAgger")]
 
 
 def _ensemble_lines(ensembled: dict[str, dict[str, Any]], comparisons: dict[str, dict[str, float]] | None,
@@ -410,8 +405,7 @@ def _ensemble_lines(ensembled: dict[str, dict[str, Any]], comparisons: dict[str,
              "| proprioceptive input | success with ensembling (95% CI) | successes | paper |", "|---|---|---|---|"]
     lines += [_paper_row(v, r) for v, r in ensembled.items()]
     if comparisons:
-        lines += ["", "| comparison, with ensembling | difference (pp) | 95% CI (Newcombe) | Fisher exact p |",
-                  "|---|---|---|---|", *_comparison_rows(comparisons)]
+        lines += ["", *_comparison_table("comparison, with ensembling", comparisons, " with ensembling")]
     return lines
 
 
@@ -426,9 +420,14 @@ def _search_lines(searched: dict[str, Any]) -> list[str]:
              "| proprioceptive input | success with the search (95% CI) | successes | paper |", "|---|---|---|---|"]
     for v, r in searched["results"].items():
         lines.append(_paper_row(v, r))
-    lines += ["", "| comparison, with the search | difference (pp) | 95% CI (Newcombe) | Fisher exact p |",
-              "|---|---|---|---|", *_comparison_rows(searched["comparisons"])]
-    return lines
+    return [*lines, "", *_comparison_table("comparison, with the search", searched["comparisons"], " with the search")]
+
+
+def _comparison_table(label: str, comparisons: dict[str, dict[str, Any]], what: str = "") -> list[str]:
+    """A table of ``comparisons`` headed ``label`` (Newcombe interval, Fisher p), followed with several training
+    seeds by the same comparisons stratified by seed (``what``: their words after "The same comparisons")."""
+    return [f"| {label} | difference (pp) | 95% CI (Newcombe) | Fisher exact p |", "|---|---|---|---|",
+            *_comparison_rows(comparisons), *_stratified_lines(comparisons, what)]
 
 
 def _comparison_rows(comparisons: dict[str, dict[str, Any]]) -> list[str]:
@@ -445,8 +444,9 @@ def _comparison_rows(comparisons: dict[str, dict[str, Any]]) -> list[str]:
 
 def _comparisons(results: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """Every pair of variants: difference, Newcombe interval, Fisher's exact p over the pooled trials; with several
-    training seeds (``pool_evaluations``' ``per_seed``) also each seed's difference, since the pooled interval
-    ignores the variance between trainings."""
+    training seeds (``pool_evaluations``' ``per_seed``) also each seed's difference, the comparison stratified by
+    seed (``stratified``) and over the seeds (``between_seeds``), since the pooled interval ignores the variance
+    between trainings."""
     out: dict[str, dict[str, Any]] = {}
     for a, b in (("pos", "pos_jt"), ("pos", "pos_ef"), ("pos_jt", "pos_ef")):
         ra, rb = results[a], results[b]
@@ -523,8 +523,7 @@ def _within_lines(within: dict[str, Any] | None, held_too: bool = False) -> list
                          f"{r['successes']}/{r['trials']} | {r['successes_after']} |")
     for name, words in (("chunk", "chunks"), ("ensemble", "ensembling")):
         if name in within and any(r["successes_after"] for r in within[name]["variants"].values()):
-            lines += ["", f"| comparison by {limit:.2f} s, {words} | difference (pp) | 95% CI (Newcombe) | "
-                      "Fisher exact p |", "|---|---|---|---|", *_comparison_rows(within[name]["comparisons"])]
+            lines += ["", *_comparison_table(f"comparison by {limit:.2f} s, {words}", within[name]["comparisons"])]
     return lines
 
 
@@ -545,9 +544,7 @@ def _held_lines(held: dict[str, Any] | None) -> list[str]:
         after = split_successes(r["success_times_s"], r["trials"], limit)["successes_after"]
         lines.append(f"| {LABELS[v]} | {_rate_cell(r)} | {r['successes']}/{r['trials']} | {after} | "
                      f"{r['same_outcomes']}/{r['trials']} | {PAPER[v]:.1f}% |")
-    return [*lines, "", "| comparison, clock held | difference (pp) | 95% CI (Newcombe) | Fisher exact p |",
-            "|---|---|---|---|", *_comparison_rows(held["comparisons"]),
-            *_stratified_lines(held["comparisons"], " with the clock held")]
+    return [*lines, "", *_comparison_table("comparison, clock held", held["comparisons"], " with the clock held")]
 
 
 def _landing_lines(results: dict[str, dict[str, Any]], demo_speeds: list[float] | None) -> list[str]:
