@@ -118,6 +118,26 @@ def test_block_height_perturbation_is_recorded_per_episode_and_kept_on_resume(tm
     assert "for the scripted expert only" in capsys.readouterr().err
 
 
+def test_the_payload_is_recorded_per_episode_and_kept_on_resume(tmp_path, capsys):
+    """--payload-g: each episode's extra tool mass is recorded, within 0..the setting; a resume must pass the same."""
+    from filic.data.collection import load_collection, recorded_payload
+
+    root = tmp_path / "pl"
+    args = ["collect", "--episodes", "2", "--workers", "1", "--image-size", "32x48", "--out", str(root)]
+    assert main([*args, "--payload-g", "300"]) == 0
+    assert recorded_payload(load_collection(root)) == 0.3
+    ds = LeRobotDataset.open(root)
+    loads = [ds.episode_meta(e)["payload_kg"] for e in range(ds.num_episodes)]
+    assert len(set(loads)) == 2 and all(0.0 <= m <= 0.3 for m in loads)
+    capsys.readouterr()
+    assert main([*args[:2], "3", *args[3:]]) == 2  # resumed with the bare peg: refused
+    assert "--payload-g 300, not 0" in capsys.readouterr().err
+    assert main([*args[:-1], str(tmp_path / "x"), "--payload-g", "1200"]) == 2
+    assert "--payload-g must be between 0 and 1000 g" in capsys.readouterr().err
+    assert main(["collect", "--out", str(tmp_path / "y"), "--teleop", "keyboard", "--payload-g", "100"]) == 2
+    assert "for the scripted expert only" in capsys.readouterr().err
+
+
 def test_the_expert_search_is_recorded_and_kept_on_resume(tmp_path, capsys):
     """--expert-search spiral: kept in the record; a resume with another search is refused, as teleop with it."""
     from filic.data.collection import load_collection, recorded_expert_search

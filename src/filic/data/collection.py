@@ -69,6 +69,21 @@ def recorded_block_height(record: dict[str, Any]) -> float:
     return float(record.get("block_height_m", 0.0))
 
 
+def recorded_payload(record: dict[str, Any]) -> float:
+    """The tool's payload range (kg, uniform in 0..this per episode; ``PegInHoleConfig.payload_kg``) a recording, or
+    a policy config's ``extra`` copied from one, was made with; 0 (the bare peg) for those from before the
+    setting."""
+    return float(record.get("payload_kg", 0.0))
+
+
+def recorded_task(record: dict[str, Any]) -> Any:
+    """The ``PegInHoleConfig`` whose episodes a recording, or a policy config's ``extra`` copied from one, drew:
+    its block height perturbation and tool payload (the defaults for those from before the settings)."""
+    from filic.sim.tasks.peg_in_hole import PegInHoleConfig
+
+    return PegInHoleConfig(perturb_height_m=recorded_block_height(record), payload_kg=recorded_payload(record))
+
+
 def recorded_compliance_decoupling(record: dict[str, Any]) -> bool:
     """Whether the inner loop of a recording, or of a policy config's ``extra`` copied from one, ran the decoupled
     joint stiffness (``filic.control.impedance.decoupled_stiffness``); False (the paper's diagonal springs) for
@@ -101,27 +116,29 @@ def early_touch_cue(record: dict[str, Any]) -> bool:
 
 
 def check_protocol_flags(command_noise_mm: float | None, friction_compensation: float | None,
-                         block_height_mm: float | None = None) -> None:
-    """FilicError on a ``--command-noise-mm`` outside 0..10 mm, a ``--friction-compensation`` outside 0..1 or a
-    ``--block-height-mm`` outside 0..10 mm, the recording-protocol flags of ``filic collect`` and the experiments
-    that record (None: not given)."""
+                         block_height_mm: float | None = None, payload_g: float | None = None) -> None:
+    """FilicError on a ``--command-noise-mm`` outside 0..10 mm, a ``--friction-compensation`` outside 0..1, a
+    ``--block-height-mm`` outside 0..10 mm or a ``--payload-g`` outside 0..1000 g, the recording-protocol flags of
+    ``filic collect`` and the experiments that record (None: not given)."""
     if command_noise_mm is not None and not 0.0 <= command_noise_mm <= 10.0:
         raise FilicError("--command-noise-mm must be between 0 and 10 mm")
     if friction_compensation is not None and not 0.0 <= friction_compensation <= 1.0:
         raise FilicError("--friction-compensation must be between 0 and 1")
     if block_height_mm is not None and not 0.0 <= block_height_mm <= 10.0:
         raise FilicError("--block-height-mm must be between 0 and 10 mm")
+    if payload_g is not None and not 0.0 <= payload_g <= 1000.0:
+        raise FilicError("--payload-g must be between 0 and 1000 g")
 
 
 def check_protocol(root: Path, record: dict[str, Any], command_noise_m: float | None,
                    friction_compensation: float | None, estimator: str | None = None,
                    expert_version: int | None = None, block_height_m: float | None = None,
                    expert_search: str | None = None, compliance_decoupling: bool | None = None,
-                   expert_overrides: dict[str, Any] | None = None) -> None:
+                   expert_overrides: dict[str, Any] | None = None, payload_kg: float | None = None) -> None:
     """FilicError when the recording ``record`` describes (one with attempts) was made with another DART command
     noise (m), inner-loop friction feed-forward, wrench estimator, scripted-expert version, block height
-    perturbation (m), expert search, compliance decoupling or expert settings (``--expert-set``) than given; None
-    does not check that setting."""
+    perturbation (m), expert search, compliance decoupling, expert settings (``--expert-set``) or tool payload (kg)
+    than given; None does not check that setting."""
     if not record.get("attempts"):
         return
     had_noise = float(record.get("command_noise_m") or 0.0)
@@ -144,6 +161,10 @@ def check_protocol(root: Path, record: dict[str, Any], command_noise_m: float | 
     if block_height_m is not None and had_height != block_height_m:
         raise FilicError(f"{root} was recorded with --block-height-mm {1000 * had_height:g}, not "
                          f"{1000 * block_height_m:g}: pass the same to resume or reuse it, or use another folder")
+    had_payload = recorded_payload(record)
+    if payload_kg is not None and had_payload != payload_kg:
+        raise FilicError(f"{root} was recorded with --payload-g {1000 * had_payload:g}, not {1000 * payload_kg:g}: "
+                         "pass the same to resume or reuse it, or use another folder")
     had_search = recorded_expert_search(record)
     if expert_search is not None and had_search != expert_search:
         raise FilicError(f"{root} was recorded with --expert-search {had_search}, not {expert_search}: "

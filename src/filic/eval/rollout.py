@@ -43,6 +43,8 @@ from filic.data.collection import (
     recorded_compliance_decoupling,
     recorded_estimator,
     recorded_friction_compensation,
+    recorded_payload,
+    recorded_task,
     wrist_fovy_of,
 )
 from filic.errors import FilicError
@@ -128,7 +130,6 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
     if _CACHE.get("key") != key:
         from filic.policy.inference import FilicPolicy
         from filic.sim.env import EnvConfig, PegInHoleEnv
-        from filic.sim.tasks.peg_in_hole import PegInHoleConfig
 
         if _CACHE.get("env") is not None:  # close its renderer on this thread; left to the GC it may be freed
             _CACHE.pop("env").close()     # on another, where its GL context cannot be made current
@@ -142,7 +143,7 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
         compensation = (recorded_friction_compensation(policy.config.extra) if friction_compensation is None
                         else friction_compensation)
         method = recorded_estimator(policy.config.extra) if estimator is None else estimator
-        task = PegInHoleConfig(perturb_height_m=recorded_block_height(policy.config.extra))  # as trained
+        task = recorded_task(policy.config.extra)  # the block height and tool payload as trained
         env = PegInHoleEnv(EnvConfig(profile=profile, estimator=method, image_hw=(int(height), int(width)),
                                      camera_supersample=supersample, wrist_fovy_deg=wrist_fovy_of(policy.config.extra),
                                      friction_compensation=compensation, task=task,
@@ -199,6 +200,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         "hole_xy_m": [float(x) for x in info.get("hole_xy", np.zeros(2))],
         "start_tcp_m": [float(x) for x in env.cfg.task.start_tcp_m],
         "block_top_m": float(env.task.block_top),
+        "payload_kg": float(env.task.payload_kg),
         "search_ticks": search.active_ticks if search is not None else 0,
         "strip": None if success else strip,
         "trace": trace if job.trace else None,
@@ -359,6 +361,7 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         "friction_compensation": friction_compensation,
         "estimator": estimator,
         "block_height_m": recorded_block_height(loaded.config.extra),  # the task's, as trained
+        "payload_kg": recorded_payload(loaded.config.extra),  # the task's, as trained
         "compliance_decoupling": recorded_compliance_decoupling(loaded.config.extra),  # the loop's, as trained
         "workers": workers,
         "execution": execution,

@@ -48,6 +48,7 @@ from filic.data.collection import (
     recorded_expert_overrides,
     recorded_expert_search,
     recorded_friction_compensation,
+    recorded_payload,
 )
 from filic.errors import FilicError
 from filic.estimation.estimators import METHODS
@@ -90,15 +91,15 @@ def default_train_jobs(trainings: int) -> int:
 def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_size: str,
                    command_noise_mm: float | None = None, friction_compensation: float | None = None,
                    estimator: str | None = None, block_height_mm: float | None = None,
-                   expert_search: str | None = None,
-                   compliance_decoupling: bool | None = None) -> dict[str, Any]:
+                   expert_search: str | None = None, compliance_decoupling: bool | None = None,
+                   payload_g: float | None = None) -> dict[str, Any]:
     """Collect (or resume collecting) ``episodes`` expert demonstrations into ``root``.
 
     ``command_noise_mm`` (DART), ``friction_compensation``, ``estimator``, ``expert_search`` and
-    ``compliance_decoupling`` are ``filic collect``'s recording protocol, and ``block_height_mm`` its task
-    (``filic collect --block-height-mm``); None takes a recording as it was made and records a new one with
-    ``DEFAULT_COMMAND_NOISE_MM``, ``DEFAULT_FRICTION_COMPENSATION``, ``DEFAULT_ESTIMATOR``, the fixed block, the
-    direct search and the paper's joint springs. A recording
+    ``compliance_decoupling`` are ``filic collect``'s recording protocol, and ``block_height_mm`` and ``payload_g``
+    its task (``filic collect --block-height-mm``, ``--payload-g``); None takes a recording as it was made and
+    records a new one with ``DEFAULT_COMMAND_NOISE_MM``, ``DEFAULT_FRICTION_COMPENSATION``, ``DEFAULT_ESTIMATOR``,
+    the fixed block, the direct search, the paper's joint springs and the bare peg. A recording
     made with other settings than those given is a FilicError, never silently reused or extended. A dataset FILIC
     did not record (episodes, no FILIC record) is used as it is: never appended to."""
     from filic.teleop.collect import main as collect_main
@@ -112,7 +113,8 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
     record = load_collection(root)
     check_protocol(root, record, None if command_noise_mm is None else command_noise_mm / 1000, friction_compensation,
                    estimator, block_height_m=None if block_height_mm is None else block_height_mm / 1000,
-                   expert_search=expert_search, compliance_decoupling=compliance_decoupling)
+                   expert_search=expert_search, compliance_decoupling=compliance_decoupling,
+                   payload_kg=None if payload_g is None else payload_g / 1000)
     expert_set: list[str] = []
     if record.get("attempts"):  # a resumed recording goes on as it was made
         expert_set = [f"--expert-set={k}={json.dumps(v)}" for k, v in recorded_expert_overrides(record).items()]
@@ -120,6 +122,7 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
         friction_compensation = recorded_friction_compensation(record)
         estimator = recorded_estimator(record)
         block_height_mm = 1000 * recorded_block_height(record)
+        payload_g = 1000 * recorded_payload(record)
         expert_search = recorded_expert_search(record)
         compliance_decoupling = recorded_compliance_decoupling(record)
     noise = DEFAULT_COMMAND_NOISE_MM if command_noise_mm is None else command_noise_mm
@@ -129,7 +132,8 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
     collect_main(["--episodes", str(episodes), "--out", str(root), "--seed", str(seed), "--workers", str(workers),
                   "--image-size", image_size, "--command-noise-mm", f"{noise:g}",
                   "--friction-compensation", f"{compensation:g}", "--estimator", estimator or DEFAULT_ESTIMATOR,
-                  "--block-height-mm", f"{block_height_mm or 0.0:g}", "--expert-search", expert_search or "direct"]
+                  "--block-height-mm", f"{block_height_mm or 0.0:g}", "--payload-g", f"{payload_g or 0.0:g}",
+                  "--expert-search", expert_search or "direct"]
                  + (["--decouple-compliance"] if compliance_decoupling else []) + expert_set)
     return load_collection(root)
 
@@ -684,7 +688,8 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                train_threads: int | None = None, block_height_mm: float | None = None,
                contact_search_mm: float = 0.0, expert_search: str | None = None,
                policy_set: tuple[str, ...] = (), compliance_decoupling: bool | None = None,
-               latent: str = "zero", eval_device: str = "cpu", clock_held: bool = True) -> dict[str, Any]:
+               latent: str = "zero", eval_device: str = "cpu", clock_held: bool = True,
+               payload_g: float | None = None) -> dict[str, Any]:
     t0 = time.perf_counter()
     previous = _previous_invocations(out / "metrics.json")
     _check_policy_set(out, policy_set)
@@ -699,7 +704,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
     data_root = dataset if dataset is not None else out / "dataset"
     collection = timed("collect", ensure_dataset, data_root, demos, seed, workers, image_size,
                        command_noise_mm, friction_compensation, estimator, block_height_mm, expert_search,
-                       compliance_decoupling)
+                       compliance_decoupling, payload_g)
     specs = [(v + seed_suffix(k), v, seed + k) for k in range(seeds) for v in VARIANTS]
     jobs = default_train_jobs(len(specs)) if train_jobs is None else min(train_jobs, len(specs))
     if jobs > 1 and train_threads is None:
@@ -864,6 +869,10 @@ def recording_note(collection: dict[str, Any]) -> str:
     height = recorded_block_height(collection)
     if height:
         note += f"; the block raised or lowered within +-{1000 * height:g} mm per episode (beyond the paper)"
+    payload = recorded_payload(collection)
+    if payload:
+        note += (f"; the tool loaded with 0..{1000 * payload:g} g per episode, unknown to the twin, tared out of the "
+                 "wrench only (beyond the paper)")
     search = recorded_expert_search(collection)
     if search != "direct":
         start = "a random start direction each search" if search == "spiral_random" else "starting towards +x"
@@ -949,6 +958,10 @@ def main(argv: list[str]) -> int:
                         help="the task's block raised or lowered within +-MM per episode, in the demonstrations and "
                              "the trials (filic collect --block-height-mm; default: a given or finished "
                              "recording's own, 0 for a new one: the paper's fixed block)")
+    parser.add_argument("--payload-g", type=float, default=None, metavar="G",
+                        help="the tool loaded with an extra mass uniform in 0..G grams per episode, unknown to the "
+                             "digital twin, in the demonstrations and the trials (filic collect --payload-g; default: "
+                             "a given or finished recording's own, 0 for a new one: the bare peg)")
     parser.add_argument("--expert-search", default=None, choices=list(EXPERT_SEARCHES),
                         help="how the demonstrations' expert searches on the face (filic collect --expert-search; "
                              "default: a given or finished recording's own, 'direct' for a new one)")
@@ -987,7 +1000,7 @@ def main(argv: list[str]) -> int:
     if (args.train_jobs is not None and args.train_jobs < 1) or (args.train_threads is not None
                                                                   and args.train_threads < 1):
         raise FilicError("--train-jobs and --train-threads must be at least 1")
-    check_protocol_flags(args.command_noise_mm, args.friction_compensation, args.block_height_mm)
+    check_protocol_flags(args.command_noise_mm, args.friction_compensation, args.block_height_mm, args.payload_g)
     if args.contact_search_mm:  # a one-line error now, not after the recording and the trainings
         from filic.control.contact_search import ContactSearchConfig
 
@@ -1005,7 +1018,7 @@ def main(argv: list[str]) -> int:
                    args.seeds, args.dagger_episodes, args.action_steps, args.command_noise_mm,
                    args.friction_compensation, args.estimator, args.train_jobs, args.train_threads,
                    args.block_height_mm, args.contact_search_mm, args.expert_search, tuple(args.set),
-                   args.decouple_compliance, args.latent, eval_device, not args.no_clock_held_eval)
+                   args.decouple_compliance, args.latent, eval_device, not args.no_clock_held_eval, args.payload_g)
     after = ""
     if m["with_clock_held"]:
         after += f"; clock held at {m['with_clock_held']['clock_limit_s']:.2f} s " + ", ".join(

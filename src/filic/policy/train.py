@@ -34,6 +34,7 @@ from filic.data.collection import (
     recorded_compliance_decoupling,
     recorded_estimator,
     recorded_friction_compensation,
+    recorded_payload,
     wrist_fovy_of,
 )
 from filic.data.lerobot import LeRobotDataset
@@ -306,6 +307,8 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
                 extra["friction_compensation"] = recorded_friction_compensation(record)
             if recorded_block_height(record):
                 extra["block_height_m"] = recorded_block_height(record)
+            if recorded_payload(record):
+                extra["payload_kg"] = recorded_payload(record)
             if recorded_compliance_decoupling(record):
                 extra["compliance_decoupling"] = True
             cfg = dataclasses.replace(cfg, extra={**cfg.extra, **extra})

@@ -114,7 +114,8 @@ class PegInHoleEnv(gym.Env):
                                            compliance_decoupling=self.cfg.compliance_decoupling))
         obs = self.loop.start()
         self.steps = 0
-        return self._observe(obs), {"hole_xy": hole, "block_top_m": self.task.block_top, "success": False}
+        return self._observe(obs), {"hole_xy": hole, "block_top_m": self.task.block_top,
+                                    "payload_kg": self.task.payload_kg, "success": False}
 
     def step(self, action):
         if self.loop is None:

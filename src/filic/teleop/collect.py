@@ -85,6 +85,7 @@ class CollectJob:
     expert_search: str = "direct"
     compliance_decoupling: bool = False
     expert_overrides: dict[str, Any] | None = None  # filic collect --expert-set (ExpertConfig field: value)
+    payload_kg: float = 0.0
 
 
 _ENV: Any = None
@@ -98,7 +99,7 @@ def _worker_env(job: CollectJob) -> Any:
     cfg = EnvConfig(profile=job.profile, estimator=job.estimator, image_hw=job.image_hw,
                     friction_compensation=job.friction_compensation,
                     compliance_decoupling=job.compliance_decoupling,
-                    task=PegInHoleConfig(perturb_height_m=job.block_height_m))
+                    task=PegInHoleConfig(perturb_height_m=job.block_height_m, payload_kg=job.payload_kg))
     if _ENV is None or _ENV.cfg != cfg:
         _ENV = PegInHoleEnv(cfg)
     return _ENV
@@ -151,6 +152,7 @@ def run_expert_attempt(job: CollectJob) -> dict[str, Any]:
         "events": expert.events,
         "hole_xy": [float(x) for x in info["hole_xy"]],
         "block_top_m": float(env.task.block_top),
+        "payload_kg": float(env.task.payload_kg),
     }
 
 
@@ -222,7 +224,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
                      video: str | None = None, command_noise_m: float = 0.0,
                      friction_compensation: float = 0.0, block_height_m: float = 0.0,
                      expert_search: str = "direct", compliance_decoupling: bool = False,
-                     expert_overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+                     expert_overrides: dict[str, Any] | None = None, payload_kg: float = 0.0) -> dict[str, Any]:
     """Record ``episodes`` successful expert demonstrations into ``root`` (resuming if it exists).
 
     ``command_noise_m`` > 0: DART (Laskey et al. 2017). The robot executes the expert's command plus Gaussian
@@ -235,7 +237,9 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     on the face (``filic.teleop.expert.EXPERT_SEARCHES``), kept in the record. ``compliance_decoupling``: the inner
     loop runs the joint stiffness matrix with no cross terms between the TCP's forces
     (``filic.control.impedance.decoupled_stiffness``), kept in the record. ``expert_overrides``: scripted-expert
-    settings changed from ``ExpertConfig``'s defaults (field: value, ``--expert-set``), kept in the record."""
+    settings changed from ``ExpertConfig``'s defaults (field: value, ``--expert-set``), kept in the record.
+    ``payload_kg`` > 0: the tool carries an extra mass uniform in 0..this (kg) each episode, which the digital twin
+    does not know (``PegInHoleConfig.payload_kg``), kept in the record and each episode's draw in its metadata."""
     from filic.sim.env import EnvConfig, wrist_fovy_of_robot
     from filic.teleop.expert import EXPERT_VERSION, expert_config
 
@@ -250,13 +254,15 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     record["attempts"] = [a for a in record["attempts"] if a["saved"] is False or a["episode"] < writer.num_episodes]
     previous_seconds = float(record.get("seconds") or 0.0)
     check_protocol(root, record, command_noise_m, friction_compensation, estimator, EXPERT_VERSION, block_height_m,
-                   expert_search, compliance_decoupling, overrides)
+                   expert_search, compliance_decoupling, overrides, payload_kg)
     record.update(task="peg_in_hole", seed=seed, profile=profile, estimator=estimator, image_hw=list(image_hw),
                   camera_supersample=supersample, wrist_fovy_deg=fovy, video=writer.video_quality,
                   command_noise_m=command_noise_m, friction_compensation=friction_compensation,
                   expert_version=EXPERT_VERSION)
     if block_height_m:  # absent: the fixed block (records from before the setting read the same)
         record["block_height_m"] = block_height_m
+    if payload_kg:  # absent: the bare peg (records from before the setting read the same)
+        record["payload_kg"] = payload_kg
     if expert_search != "direct":  # absent: the direct search (records from before the setting read the same)
         record["expert_search"] = expert_search
     if compliance_decoupling:  # absent: the paper's joint springs (records from before the setting read the same)
@@ -270,7 +276,8 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
         writer.finalize()
         return record
     jobs = [CollectJob(a, seed + a, corrective_attempt(a), image_hw, profile, estimator, command_noise_m,
-                       friction_compensation, block_height_m, expert_search, compliance_decoupling, overrides or None)
+                       friction_compensation, block_height_m, expert_search, compliance_decoupling, overrides or None,
+                       payload_kg)
             for a in range(next_attempt, max_attempts)]
     bar = progress(range(remaining), desc="collect", total=remaining)
     bar_iter = iter(bar)
@@ -285,6 +292,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
                     "corrective": result["corrective"], "attempt": result["attempt"],
                     "events": [[name, int(step)] for name, step in result["events"]],
                     "hole_xy": result["hole_xy"], "block_top_m": result["block_top_m"],
+                    **({"payload_kg": result["payload_kg"]} if payload_kg else {}),
                 })
                 saved = True
                 next(bar_iter, None)
@@ -325,7 +333,7 @@ def collect_teleop(root: Path, episodes: int, device_name: str, image_hw: tuple[
     record = load_collection(root)
     _check_camera_model(root, record, env.cfg.camera_supersample, env.wrist_fovy_deg)
     check_protocol(root, record, None, friction_compensation, estimator, block_height_m=0.0, expert_search="direct",
-                   expert_overrides={})
+                   expert_overrides={}, payload_kg=0.0)
     record["camera_supersample"] = env.cfg.camera_supersample
     record["wrist_fovy_deg"] = env.wrist_fovy_deg
     record["estimator"] = estimator
@@ -424,6 +432,12 @@ def main(argv: list[str]) -> int:
                         help="raise or lower the block uniformly within +-MM each episode, beyond the paper "
                         "(default 0: its fixed block); evaluation then draws its trials the same way "
                         "(scripted expert only)")
+    parser.add_argument("--payload-g", type=float, default=0.0, metavar="G",
+                        help="the tool carries an extra mass drawn uniformly in 0..G grams each episode, as a gripper "
+                        "holds plugs of different weights; the digital twin does not know it and only the "
+                        "estimator's tare at each episode's start removes it from the wrench estimate, the measured "
+                        "joint torques keep it (beyond the paper; default 0: the bare peg); evaluation then draws its "
+                        "trials the same way (scripted expert only)")
     parser.add_argument("--expert-search", choices=list(EXPERT_SEARCHES), default="direct",
                         help="how the scripted expert searches once the peg lands on the face: 'direct' slides "
                         "towards the hole it sees (the paper's correction), 'spiral' searches blind around where it "
@@ -441,10 +455,10 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1:
         raise FilicError("--episodes must be at least 1")
-    check_protocol_flags(args.command_noise_mm, args.friction_compensation, args.block_height_mm)
-    if (args.command_noise_mm or args.block_height_mm or args.expert_search != "direct"
+    check_protocol_flags(args.command_noise_mm, args.friction_compensation, args.block_height_mm, args.payload_g)
+    if (args.command_noise_mm or args.block_height_mm or args.payload_g or args.expert_search != "direct"
             or args.decouple_compliance or args.expert_set) and args.teleop:
-        raise FilicError("--command-noise-mm, --block-height-mm, --expert-search, --expert-set and "
+        raise FilicError("--command-noise-mm, --block-height-mm, --payload-g, --expert-search, --expert-set and "
                          "--decouple-compliance are for the scripted expert only")
     from filic.settings import parse_set
     from filic.teleop.expert import expert_config
@@ -470,7 +484,8 @@ def main(argv: list[str]) -> int:
                                   args.estimator, video=args.video, command_noise_m=args.command_noise_mm / 1000,
                                   friction_compensation=args.friction_compensation,
                                   block_height_m=args.block_height_mm / 1000, expert_search=args.expert_search,
-                                  compliance_decoupling=args.decouple_compliance, expert_overrides=expert_overrides)
+                                  compliance_decoupling=args.decouple_compliance, expert_overrides=expert_overrides,
+                                  payload_kg=args.payload_g / 1000)
     size_mb = sum(p.stat().st_size for p in root.rglob("*") if p.is_file() and ".cache" not in p.parts) / 1e6
     record["dataset_size_mb"] = size_mb
     write_json(collection_path(root), record)

@@ -39,6 +39,7 @@ from filic.data.collection import (
     recorded_expert_search,
     recorded_expert_version,
     recorded_friction_compensation,
+    recorded_payload,
     wrist_fovy_of,
 )
 from filic.errors import FilicError
@@ -181,6 +182,10 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     if trained_height != height_m:
         raise FilicError(f"the checkpoint was trained with the block height perturbed by +-{1000 * trained_height:g} "
                          f"mm, {demos} was recorded with +-{1000 * height_m:g} mm")
+    trained_payload, payload_kg = recorded_payload(policy.config.extra), recorded_payload(record)
+    if trained_payload != payload_kg:
+        raise FilicError(f"the checkpoint was trained with a tool payload of 0..{1000 * trained_payload:g} g, {demos} "
+                         f"was recorded with 0..{1000 * payload_kg:g} g")
     trained_on = recorded_estimator(policy.config.extra)
     if trained_on != estimator:
         raise FilicError(f"the checkpoint was trained on the {trained_on} estimate, {demos} was recorded with "

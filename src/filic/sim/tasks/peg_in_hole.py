@@ -5,7 +5,11 @@ The AIRBOT Play's tool is a 19 mm square peg (half-size 9.5 mm, 65 mm long; its 
 The hole centre is perturbed uniformly within +-1 mm in x and y each episode (seeded). Beyond the paper,
 ``perturb_height_m`` > 0 also raises or lowers the whole block uniformly within +-that each episode, so that the
 height at which the peg meets the face differs between episodes (0, the default, keeps the paper's fixed block;
-the draws of a 0 task are the same as before the setting existed). The episode starts with
+the draws of a 0 task are the same as before the setting existed). Also beyond the paper, ``payload_kg`` > 0 makes
+the tool carry an extra mass drawn uniformly in 0..that each episode, the way a gripper holds plugs of different
+weights: the plant's ``tool`` body gets it (centre of mass unchanged, inertia scaled with the mass), the digital twin
+never does, and the estimator's tare at the episode's start (the arm at rest in the air) is all that removes it from
+the wrench estimate; the measured joint torques keep it. The episode starts with
 the TCP at (0.30, 0, 0.10) m, tool pointing down, so the hole is slightly below and in front of the peg.
 Only x, y, z are commanded; the orientation is held fixed by the IK.
 
@@ -37,6 +41,7 @@ class PegInHoleConfig:
     hole_xy_m: tuple[float, float] = (0.36, 0.0)
     perturb_m: float = 0.001  # uniform +- in x and y
     perturb_height_m: float = 0.0  # uniform +- of the block (its top face and the hole's bottom) in z
+    payload_kg: float = 0.0  # the tool's extra mass, uniform in 0..this each episode (kg; the twin does not know it)
     start_tcp_m: tuple[float, float, float] = (0.30, 0.0, 0.10)
     success_xy_m: float = 0.005
     success_depth_m: float = 0.001
@@ -75,16 +80,30 @@ class PegInHoleTask:
         self.block = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "hole_block")
         if not 0.0 <= cfg.perturb_height_m <= 0.01:
             raise FilicError(f"the block height perturbation must be 0..10 mm, got {1000 * cfg.perturb_height_m:g} mm")
+        if not 0.0 <= cfg.payload_kg <= 1.0:
+            raise FilicError(f"the tool's payload must be 0..1000 g, got {1000 * cfg.payload_kg:g} g")
+        self.tool = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "tool")
+        if cfg.payload_kg > 0 and self.tool < 0:
+            raise FilicError("a payload needs the robot's tool body, named 'tool' in its MJCF; this model has none")
+        self._tool_mass = float(model.body_mass[self.tool]) if self.tool >= 0 else 0.0
+        self._tool_inertia = model.body_inertia[self.tool].copy() if self.tool >= 0 else np.zeros(3)
         self.hole_xy = np.array(cfg.hole_xy_m, dtype=float)
         self.block_dz = 0.0  # this episode's block offset in z (m)
+        self.payload_kg = 0.0  # this episode's extra tool mass (kg)
 
     def reset(self, rng: np.random.Generator) -> np.ndarray:
-        """Move the block to a perturbed hole centre (and height); returns the hole centre (x, y) in m."""
+        """Move the block to a perturbed hole centre (and height), load the tool with this episode's payload;
+        returns the hole centre (x, y) in m. Settings at 0 draw nothing, so the other draws stay as they were."""
         offset = rng.uniform(-self.cfg.perturb_m, self.cfg.perturb_m, 2)
         self.hole_xy = np.array(self.cfg.hole_xy_m) + offset
         h = self.cfg.perturb_height_m
         self.block_dz = float(rng.uniform(-h, h)) if h > 0 else 0.0
         self.model.body_pos[self.block] = [*self.hole_xy, self.block_dz]
+        self.payload_kg = float(rng.uniform(0.0, self.cfg.payload_kg)) if self.cfg.payload_kg > 0 else 0.0
+        if self.tool >= 0:
+            scale = (self._tool_mass + self.payload_kg) / self._tool_mass if self._tool_mass > 0 else 1.0
+            self.model.body_mass[self.tool] = self._tool_mass + self.payload_kg
+            self.model.body_inertia[self.tool] = self._tool_inertia * scale
         return self.hole_xy.copy()
 
     @property
