@@ -1,0 +1,79 @@
+"""Successes by the tool's payload, per evaluated policy of a ``filic experiment table2 --payload-g`` OUT.
+
+    python scripts/success_by_payload.py OUT [--bins 3] [--folder eval]
+
+Reads ``OUT/<folder>/<policy>/metrics.json`` (every policy evaluated there) and splits its trials into ``--bins``
+equal payload ranges between 0 and the recording's ``--payload-g``. A trial's payload is its own ``payload_kg``
+where the evaluation recorded it; evaluations from before that field are given the payload their trial's seed
+draws (``PegInHoleEnv.reset(seed=...)``, the same draw the trial made). Prints successes/trials per range and the
+mean payload (g) of the failures and of the successes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from filic.data.collection import collection_path, load_collection, recorded_payload, recorded_task
+from filic.errors import FilicError
+
+
+def trial_payloads(trials: list[dict[str, Any]], record: dict[str, Any]) -> np.ndarray:
+    """Each trial's payload (kg): its own record, or the draw of its seed on the recording's task."""
+    missing = [t for t in trials if "payload_kg" not in t]
+    drawn: dict[int, float] = {}
+    if missing:
+        from filic.sim.env import EnvConfig, PegInHoleEnv
+
+        env = PegInHoleEnv(EnvConfig(render=False, task=recorded_task(record)))
+        for t in missing:
+            drawn[int(t["seed"])] = float(env.reset(seed=int(t["seed"]))[1]["payload_kg"])
+        env.close()
+    return np.array([t["payload_kg"] if "payload_kg" in t else drawn[int(t["seed"])] for t in trials])
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("out", type=Path)
+    parser.add_argument("--bins", type=int, default=3)
+    parser.add_argument("--folder", default="eval", help="the evaluations' folder in OUT (eval, eval_clock_held, ...)")
+    args = parser.parse_args(argv)
+    try:
+        if not collection_path(args.out / "dataset").exists():
+            raise FilicError(f"{args.out / 'dataset'} holds no FILIC recording (is {args.out} a table2 OUT?)")
+        record = load_collection(args.out / "dataset")
+        top = recorded_payload(record)
+        if top <= 0:
+            raise FilicError(f"{args.out / 'dataset'} was recorded without a payload (--payload-g)")
+        if args.bins < 1:
+            raise FilicError("--bins must be at least 1")
+        found = sorted((args.out / args.folder).glob("*/metrics.json"))
+        if not found:
+            raise FilicError(f"no evaluations in {args.out / args.folder}")
+        edges = np.linspace(0.0, top, args.bins + 1)
+        ranges = " / ".join(f"{1000 * a:.0f}-{1000 * b:.0f}" for a, b in itertools.pairwise(edges))
+        print(f"successes per payload range ({ranges} g)")
+        for path in found:
+            trials = json.loads(path.read_text())["per_trial"]
+            load = trial_payloads(trials, record)
+            ok = np.array([bool(t["success"]) for t in trials])
+            which = np.minimum(np.searchsorted(edges, load, side="right") - 1, args.bins - 1)
+            cells = " / ".join(f"{ok[which == k].sum()}/{(which == k).sum()}" for k in range(args.bins))
+            fail = f"{1000 * load[~ok].mean():.0f}" if (~ok).any() else "-"
+            done = f"{1000 * load[ok].mean():.0f}" if ok.any() else "-"
+            print(f"{path.parent.name}: {ok.sum()}/{len(ok)}; {cells}; mean payload of failures {fail} g, "
+                  f"of successes {done} g")
+    except (FilicError, OSError, KeyError, ValueError) as e:
+        print(f"success_by_payload: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
