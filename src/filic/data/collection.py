@@ -8,9 +8,12 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from filic.errors import FilicError
+
+if TYPE_CHECKING:
+    from filic.sim.tasks.peg_in_hole import PegInHoleConfig
 
 COLLECTION_PATH = "meta/filic_collection.json"
 
@@ -76,7 +79,7 @@ def recorded_payload(record: dict[str, Any]) -> float:
     return float(record.get("payload_kg", 0.0))
 
 
-def recorded_task(record: dict[str, Any]) -> Any:
+def recorded_task(record: dict[str, Any]) -> PegInHoleConfig:
     """The ``PegInHoleConfig`` whose episodes a recording, or a policy config's ``extra`` copied from one, drew:
     its block height perturbation and tool payload (the defaults for those from before the settings)."""
     from filic.sim.tasks.peg_in_hole import PegInHoleConfig
