@@ -24,18 +24,16 @@ from filic.data.collection import collection_path, load_collection, recorded_pay
 from filic.errors import FilicError
 
 
-def trial_payloads(trials: list[dict[str, Any]], record: dict[str, Any]) -> np.ndarray:
-    """Each trial's payload (kg): its own record, or the draw of its seed on the recording's task."""
-    missing = [t for t in trials if "payload_kg" not in t]
-    drawn: dict[int, float] = {}
-    if missing:
-        from filic.sim.env import EnvConfig, PegInHoleEnv
+def seed_payloads(seeds: set[int], record: dict[str, Any]) -> dict[int, float]:
+    """The payload (kg) each trial seed draws on the recording's task, one environment for all of them."""
+    if not seeds:
+        return {}
+    from filic.sim.env import EnvConfig, PegInHoleEnv
 
-        env = PegInHoleEnv(EnvConfig(render=False, task=recorded_task(record)))
-        for t in missing:
-            drawn[int(t["seed"])] = float(env.reset(seed=int(t["seed"]))[1]["payload_kg"])
-        env.close()
-    return np.array([t["payload_kg"] if "payload_kg" in t else drawn[int(t["seed"])] for t in trials])
+    env = PegInHoleEnv(EnvConfig(render=False, task=recorded_task(record)))
+    drawn = {seed: float(env.reset(seed=seed)[1]["payload_kg"]) for seed in sorted(seeds)}
+    env.close()
+    return drawn
 
 
 def main(argv: list[str]) -> int:
@@ -59,15 +57,18 @@ def main(argv: list[str]) -> int:
         edges = np.linspace(0.0, top, args.bins + 1)
         ranges = " / ".join(f"{1000 * a:.0f}-{1000 * b:.0f}" for a, b in itertools.pairwise(edges))
         print(f"successes per payload range ({ranges} g)")
-        for path in found:
-            trials = json.loads(path.read_text())["per_trial"]
-            load = trial_payloads(trials, record)
+        evaluations = {path.parent.name: json.loads(path.read_text())["per_trial"] for path in found}
+        # the policies share their trials' seeds: each seed without a recorded payload is drawn once
+        drawn = seed_payloads({int(t["seed"]) for trials in evaluations.values() for t in trials
+                               if "payload_kg" not in t}, record)
+        for name, trials in evaluations.items():
+            load = np.array([t["payload_kg"] if "payload_kg" in t else drawn[int(t["seed"])] for t in trials])
             ok = np.array([bool(t["success"]) for t in trials])
             which = np.minimum(np.searchsorted(edges, load, side="right") - 1, args.bins - 1)
             cells = " / ".join(f"{ok[which == k].sum()}/{(which == k).sum()}" for k in range(args.bins))
             fail = f"{1000 * load[~ok].mean():.0f}" if (~ok).any() else "-"
             done = f"{1000 * load[ok].mean():.0f}" if ok.any() else "-"
-            print(f"{path.parent.name}: {ok.sum()}/{len(ok)}; {cells}; mean payload of failures {fail} g, "
+            print(f"{name}: {ok.sum()}/{len(ok)}; {cells}; mean payload of failures {fail} g, "
                   f"of successes {done} g")
     except (FilicError, OSError, KeyError, ValueError) as e:
         print(f"success_by_payload: {e}", file=sys.stderr)

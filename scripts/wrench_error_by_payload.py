@@ -44,8 +44,11 @@ def main(argv: list[str]) -> int:
             rows.append((float(ds.episode_meta(i)["payload_kg"]), np.median(err[free, 0]), np.median(err[free, 2]),
                          contact))
         r = np.array(rows)
-        for a, b in itertools.pairwise(np.linspace(0.0, top, args.bins + 1)):
-            k = (r[:, 0] >= a) & (r[:, 0] <= b)
+        edges = np.linspace(0.0, top, args.bins + 1)
+        # each episode in one range: [a, b), the last one closed (as scripts/success_by_payload.py splits trials)
+        which = np.minimum(np.searchsorted(edges, r[:, 0], side="right") - 1, args.bins - 1)
+        for i, (a, b) in enumerate(itertools.pairwise(edges)):
+            k = which == i
             if not k.any():
                 continue
             print(f"{1000 * a:.0f}-{1000 * b:.0f} g: {k.sum()} episodes; free air: f_x {np.median(r[k, 1]):+.2f} N, "
