@@ -1,3 +1,4 @@
+import mujoco
 import numpy as np
 import pytest
 from scipy.optimize import least_squares
@@ -214,3 +215,34 @@ def test_stiction_band_shrinks_residuals_at_rest_only() -> None:
     bias = banded.tare([JointState(q, rest, tau_g + push)])
     np.testing.assert_allclose(bias, push, atol=1e-9)  # the tare takes the whole residual
     assert banded.stiction
+
+
+def test_load_tare_identifies_a_tool_load_and_follows_it_through_the_pose(robot):
+    """A load the twin does not know: the joint tare is right at its own pose only, the load tare everywhere.
+
+    The truth is a second model whose tool body weighs 0.5 kg more (MuJoCo's own gravity torques, not the
+    estimator's Jacobian formula)."""
+    truth = DigitalTwin(robot)
+    truth.model.body_mass[mujoco.mj_name2id(truth.model, mujoco.mjtObj.mjOBJ_BODY, "tool")] += 0.5
+    q0, q1 = robot.home_q_rad, robot.home_q_rad + np.array([0.4, -0.3, 0.35, 0.3, -0.4, 0.2])
+
+    def readings(q):
+        return [JointState(q=q, v=np.zeros(6), tau=truth.gravity(q).copy()) for _ in range(3)]
+
+    joint = make_estimator("inverse_dynamics", DigitalTwin(robot))
+    load = make_estimator("inverse_dynamics", DigitalTwin(robot))
+    load.track_load("tool")
+    joint.tare(readings(q0))
+    load.tare(readings(q0))
+    assert joint.load_kg == 0.0 and load.load_kg == pytest.approx(0.5, abs=1e-9)
+    for est in (joint, load):
+        np.testing.assert_allclose(est.update(readings(q0)[0]), 0.0, atol=1e-9)  # the same at the tare's pose
+    assert np.linalg.norm(joint.update(readings(q1)[0])[:3]) > 0.5
+    np.testing.assert_allclose(load.update(readings(q1)[0]), 0.0, atol=1e-6)
+    # bad input: a body the twin lacks; a "load" that is a hand on the tool
+    with pytest.raises(FilicError, match="body 'gripper'"):
+        load.track_load("gripper")
+    heavy = [JointState(q=q0, v=np.zeros(6), tau=s.tau + 12.0 * (s.tau - joint.twin.gravity(q0)) / 0.5)
+             for s in readings(q0)]
+    with pytest.raises(FilicError, match="something touching it"):
+        load.tare(heavy)

@@ -82,7 +82,7 @@ def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
     argv = ["experiment", "table2", "--out", str(out), "--demos", "3", "--trials", "1", "--steps", "2",
             "--workers", "1", "--no-ensemble-eval", "--dagger-episodes", "1", "--image-size", "32x48",
             "--action-steps", "3", "--train-jobs", "1", "--train-threads", "1", "--block-height-mm", "2",
-            "--payload-g", "200", "--expert-search", "spiral", "--decouple-compliance", "--set", "episode_time=true",
+            "--payload-g", "200", "--tare-load", "--expert-search", "spiral", "--decouple-compliance", "--set", "episode_time=true",
             "--set", "motion_ticks=2"]
     assert cli_main(argv) == 0
     m = json.loads((out / "metrics.json").read_text())
@@ -101,13 +101,15 @@ def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
     assert "the expert's correction a blind spiral around where it touched" in (out / "report.md").read_text()
     assert "inner loop with compliance decoupling" in (out / "report.md").read_text()
     assert "the tool loaded with 0..200 g per episode" in (out / "report.md").read_text()
+    assert "the estimator's tare identifies a load at the tool" in (out / "report.md").read_text()
     # the perturbed block and the payload go from the recording into every checkpoint, the trials draw them alike
     for name in ("pos", "pos_ef_dagger"):
         extra = ckpt.load_config(ckpt.resolve(out / "runs" / name)).extra
-        assert extra["block_height_m"] == 0.002 and extra["payload_kg"] == 0.2
+        assert extra["block_height_m"] == 0.002 and extra["payload_kg"] == 0.2 and extra["tare_load"] is True
         trials = json.loads((out / "eval" / name / "metrics.json").read_text())
         assert trials["compliance_decoupling"] is True  # the recording's inner loop, in the trials too
         assert trials["payload_kg"] == 0.2 and 0.0 < trials["per_trial"][0]["payload_kg"] <= 0.2
+        assert trials["tare_load"] is True and trials["per_trial"][0]["tare_load_kg"] != 0.0  # the trial's own tare
         top = trials["per_trial"][0]["block_top_m"]
         assert top != BLOCK_TOP_M and abs(top - BLOCK_TOP_M) <= 0.002
     for name in ("pos", "pos_ef_dagger"):  # the trials, before and after DAgger, execute 3 targets per pass

@@ -67,3 +67,22 @@ def test_no_payload_draws_the_same_episodes_and_bad_payloads_are_refused() -> No
     with pytest.raises(FilicError, match=r"0\.\.1000 g"):
         PegInHoleTask(model, PegInHoleConfig(payload_kg=1.5))
     np.testing.assert_array_equal(a, PegInHoleTask(model).reset(np.random.default_rng(3)))
+
+
+def test_the_load_tare_follows_the_payload_where_the_joint_tare_does_not() -> None:
+    """``EnvConfig(tare_load=True)``: the estimator identifies the payload at the tare (a little light: friction
+    holds part of it at rest) and, after a move through free air, its estimate stays nearer the plant's truth (no
+    contact: 0) than the fixed joint tare's, on the same episode."""
+    task = PegInHoleConfig(payload_kg=0.8)
+    joint, load = (PegInHoleEnv(EnvConfig(render=False, tare_load=t, task=task)) for t in (False, True))
+    errors, seed = [], 4  # a heavy draw (0.78 kg)
+    for env in (joint, load):
+        obs, info = env.reset(seed=seed)
+        start = obs["observation.state"][:3].astype(float).copy()
+        goal = start + np.array([-0.06, 0.08, 0.08])
+        for k in range(50):
+            obs, *_ = env.step(start + (goal - start) * min(1.0, (k + 1) / 35))
+        errors.append(np.linalg.norm(obs["observation.wrench"][:3] - obs["observation.wrench_true"][:3]))
+        env.close()
+    assert info["payload_kg"] > 0.6 and info["tare_load_kg"] == pytest.approx(info["payload_kg"], rel=0.2)
+    assert errors[1] < 0.6 * errors[0]

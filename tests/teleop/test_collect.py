@@ -138,6 +138,27 @@ def test_the_payload_is_recorded_per_episode_and_kept_on_resume(tmp_path, capsys
     assert "for the scripted expert only" in capsys.readouterr().err
 
 
+def test_the_load_tare_is_recorded_with_each_episodes_identified_load_and_kept_on_resume(tmp_path, capsys):
+    """--tare-load: kept in the record, each episode's identified load (kg) in its metadata near its payload; a
+    resume without it is refused, as teleop with it."""
+    from filic.data.collection import load_collection, recorded_tare_load
+
+    root = tmp_path / "tl"
+    args = ["collect", "--episodes", "2", "--workers", "1", "--image-size", "32x48", "--out", str(root),
+            "--payload-g", "600"]
+    assert main([*args, "--tare-load"]) == 0
+    assert recorded_tare_load(load_collection(root)) is True
+    ds = LeRobotDataset.open(root)
+    for e in range(ds.num_episodes):
+        meta = ds.episode_meta(e)
+        assert abs(meta["tare_load_kg"] - meta["payload_kg"]) < 0.1 + 0.2 * meta["payload_kg"]
+    capsys.readouterr()
+    assert main([*args[:2], "3", *args[3:]]) == 2  # resumed with the joint tare: refused
+    assert "recorded with --tare-load" in capsys.readouterr().err
+    assert main(["collect", "--out", str(tmp_path / "y"), "--teleop", "keyboard", "--tare-load"]) == 2
+    assert "for the scripted expert only" in capsys.readouterr().err
+
+
 def test_the_expert_search_is_recorded_and_kept_on_resume(tmp_path, capsys):
     """--expert-search spiral: kept in the record; a resume with another search is refused, as teleop with it."""
     from filic.data.collection import load_collection, recorded_expert_search

@@ -76,6 +76,9 @@ class LoopConfig:
     coriolis: bool = True  # tau_hat = g + C v (False: gravity only)
     settle_ticks: int = 2  # host ticks holding with feed-forward at start before any estimate (>= 1)
     tare_ticks: int = 25  # host ticks of still readings to tare the estimator at start (0: no tare)
+    # the tare identifies a point load at this body's centre of mass and follows it through the pose (a gripper's
+    # unknown object; filic.estimation.estimators, track_load); None: the paper's fixed joint-space tare
+    tare_load_body: str | None = None
     clock: ClockMode = "auto"  # sim for a Steppable robot, wall otherwise
     spin_s: float = 2e-4  # wall clock: busy-wait this long before each deadline
     ground_truth: bool = True  # query the robot's true_wrench() (simulation) for each observation
@@ -195,6 +198,8 @@ class ControlLoop:
                                  f"the robot has {n}")
             cfg.calibration.apply(self.estimator)
             self.estimator.stiction = cfg.estimator_stiction
+        if cfg.tare_load_body is not None:
+            self.estimator.track_load(cfg.tare_load_body)
         self.feedforward = FeedForward(self.twin, coriolis=cfg.coriolis)
         self.friction_ff: FrictionCompensation | None = None
         if cfg.friction_compensation > 0 and cfg.calibration is not None:

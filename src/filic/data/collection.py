@@ -94,6 +94,13 @@ def recorded_compliance_decoupling(record: dict[str, Any]) -> bool:
     return bool(record.get("compliance_decoupling", False))
 
 
+def recorded_tare_load(record: dict[str, Any]) -> bool:
+    """Whether the estimator of a recording, or of a policy config's ``extra`` copied from one, tared with a load
+    tare at the tool (``filic collect --tare-load``, ``LoopConfig.tare_load_body``); False (the paper's joint-space
+    tare) for those from before the setting."""
+    return bool(record.get("tare_load", False))
+
+
 def recorded_expert_search(record: dict[str, Any]) -> str:
     """How a recording's scripted expert searched on the face (``filic.teleop.expert.EXPERT_SEARCHES``); records
     from before the setting searched "direct"."""
@@ -137,11 +144,12 @@ def check_protocol(root: Path, record: dict[str, Any], command_noise_m: float | 
                    friction_compensation: float | None, estimator: str | None = None,
                    expert_version: int | None = None, block_height_m: float | None = None,
                    expert_search: str | None = None, compliance_decoupling: bool | None = None,
-                   expert_overrides: dict[str, Any] | None = None, payload_kg: float | None = None) -> None:
+                   expert_overrides: dict[str, Any] | None = None, payload_kg: float | None = None,
+                   tare_load: bool | None = None) -> None:
     """FilicError when the recording ``record`` describes (one with attempts) was made with another DART command
     noise (m), inner-loop friction feed-forward, wrench estimator, scripted-expert version, block height
-    perturbation (m), expert search, compliance decoupling, expert settings (``--expert-set``) or tool payload (kg)
-    than given; None does not check that setting."""
+    perturbation (m), expert search, compliance decoupling, expert settings (``--expert-set``), tool payload (kg)
+    or estimator tare (``--tare-load``) than given; None does not check that setting."""
     if not record.get("attempts"):
         return
     had_noise = float(record.get("command_noise_m") or 0.0)
@@ -175,6 +183,10 @@ def check_protocol(root: Path, record: dict[str, Any], command_noise_m: float | 
     had_decoupling = recorded_compliance_decoupling(record)
     if compliance_decoupling is not None and had_decoupling != compliance_decoupling:
         raise FilicError(f"{root} was recorded {'with' if had_decoupling else 'without'} --decouple-compliance: "
+                         "pass the same to resume or reuse it, or use another folder")
+    had_load_tare = recorded_tare_load(record)
+    if tare_load is not None and had_load_tare != tare_load:
+        raise FilicError(f"{root} was recorded {'with' if had_load_tare else 'without'} --tare-load: "
                          "pass the same to resume or reuse it, or use another folder")
     had_overrides = recorded_expert_overrides(record)
     if expert_overrides is not None and _json_normal(had_overrides) != _json_normal(expert_overrides):

@@ -17,6 +17,13 @@ Methods (``make_estimator(name, twin)``):
 All take an optional ``FrictionModel`` (joint Coulomb + viscous, added to tau_model) and a tare: a joint-space
 bias measured while nothing touches the robot and subtracted from every later residual.
 
+``track_load(body)`` (beyond the paper) makes the tare a load tare: the mean residual at rest r is split into
+the gravity torque of a point mass at ``body``'s centre of mass, m a(q) with a(q) = -J_com(q)^T g (least squares,
+m in kg, negative where the twin's tool is the heavier), and a joint bias r - m a(q0). Both are subtracted
+afterwards, the load's torque at the present pose: a gripper holding an object the twin does not know reads no
+force wherever the arm moves, where a fixed joint bias is right only at the tare's pose. At the tare's pose the two
+agree; measured in docs/experiments.md (thirty-sixth session).
+
 ``stiction = True`` (beyond the paper; needs the friction model) treats the part of each joint's residual that
 friction could be holding as unknown: at rest a joint spring's torque of up to F_c can be held by friction
 rather than by a contact, so the residual is shrunk towards 0 by ``FrictionModel.static_band(v)`` (F_c at
@@ -38,6 +45,7 @@ from filic.estimation.twin import DigitalTwin
 from filic.robots.interface import JointState
 
 METHODS = ("inverse_dynamics", "inverse_dynamics_accel", "momentum_observer")
+MAX_TARE_LOAD_KG = 5.0  # a load tare reading more than this (kg) refuses: something touches the tool
 
 
 class WrenchEstimator:
@@ -64,6 +72,9 @@ class WrenchEstimator:
         self.residual = np.zeros(self.n)
         self.stiction = False  # shrink residuals by the friction's static band (see the module docstring)
         self._taring = False
+        self.load_kg = 0.0  # the load tare's point mass at the load body's centre of mass (kg; 0 without)
+        self._load_body = -1  # twin body id of the load (track_load), -1: a joint-space tare only
+        self._load_jac = np.zeros((3, m.nv))
 
     def reset(self) -> None:
         """Forget filter state (not the tare)."""
@@ -85,6 +96,8 @@ class WrenchEstimator:
         residual = self._model_residual(q, v, tau * self.torque_scale, t)
         if self.friction is not None:
             residual = residual - self.friction.torque(v)
+        if self.load_kg != 0.0:
+            residual = residual - self.load_kg * self._load_torque_per_kg()
         residual = residual - self.bias
         if self.stiction and self.friction is not None and not self._taring:
             band = self.friction.static_band(v)
@@ -122,21 +135,51 @@ class WrenchEstimator:
         rot = self._d.site_xmat[self._site].reshape(3, 3)
         return np.concatenate([rot.T @ self.wrench[:3], rot.T @ self.wrench[3:]])
 
+    def track_load(self, body: str) -> None:
+        """Make every later tare a load tare at the centre of mass of the twin's body ``body`` (module docstring)."""
+        found = mujoco.mj_name2id(self._m, mujoco.mjtObj.mjOBJ_BODY, body)
+        if found < 0:
+            raise FilicError(f"a load tare needs the body {body!r} in the twin's model; it has none")
+        self._load_body = found
+
+    def _load_torque_per_kg(self) -> np.ndarray:
+        """a(q) = -J_com(q)^T g (Nm/kg): the joint torque that holds 1 kg at the load body's centre of mass."""
+        d, b = self._d, self._load_body
+        mujoco.mj_jac(self._m, d, self._load_jac, None, d.xipos[b], b)
+        a = -(self._m.opt.gravity @ self._load_jac)
+        return a if self._direct else a[self.twin.vadr]
+
     def tare(self, states: list[JointState]) -> np.ndarray:
-        """Zero the estimator on readings taken with nothing touching the tool; returns the bias (Nm)."""
+        """Zero the estimator on readings taken with nothing touching the tool; returns the joint bias (Nm).
+
+        With ``track_load`` it also identifies ``load_kg`` (module docstring); FilicError if that exceeds
+        ``MAX_TARE_LOAD_KG`` either way (something touches the tool, or the wrong body).
+        """
         if not states:
             raise FilicError("tare needs at least one reading")
         self.bias = np.zeros(self.n)
+        self.load_kg = 0.0
         self.reset()
-        residuals = []
+        residuals, per_kg = [], []
         self._taring = True  # the bias is the whole residual at rest, before any stiction band
         try:
             for s in states:
                 self.update(s)
                 residuals.append(self.residual.copy())
+                if self._load_body >= 0:
+                    per_kg.append(self._load_torque_per_kg())
         finally:
             self._taring = False
-        self.bias = np.mean(residuals, axis=0)
+        bias = np.mean(residuals, axis=0)
+        if per_kg:
+            a = np.mean(per_kg, axis=0)
+            load = float(a @ bias / (a @ a)) if a @ a > 0 else 0.0
+            if not abs(load) <= MAX_TARE_LOAD_KG:
+                raise FilicError(f"the load tare reads {load:.2f} kg on the tool (limit {MAX_TARE_LOAD_KG:g} kg): is "
+                                 "something touching it?")
+            self.load_kg = load
+            bias = bias - load * a
+        self.bias = bias
         self.reset()
         return self.bias
 

@@ -44,6 +44,7 @@ from filic.data.collection import (
     recorded_estimator,
     recorded_friction_compensation,
     recorded_payload,
+    recorded_tare_load,
     recorded_task,
     wrist_fovy_of,
 )
@@ -147,7 +148,8 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
         env = PegInHoleEnv(EnvConfig(profile=profile, estimator=method, image_hw=(int(height), int(width)),
                                      camera_supersample=supersample, wrist_fovy_deg=wrist_fovy_of(policy.config.extra),
                                      friction_compensation=compensation, task=task,
-                                     compliance_decoupling=recorded_compliance_decoupling(policy.config.extra)))
+                                     compliance_decoupling=recorded_compliance_decoupling(policy.config.extra),
+                                     tare_load=recorded_tare_load(policy.config.extra)))
         first, _ = env.reset(seed=0)
         policy.check_features({k: {"shape": list(np.shape(v))} for k, v in first.items()},
                               what="the peg-in-hole environment")
@@ -201,6 +203,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         "start_tcp_m": [float(x) for x in env.cfg.task.start_tcp_m],
         "block_top_m": float(env.task.block_top),
         "payload_kg": float(env.task.payload_kg),
+        "tare_load_kg": float(env.loop.estimator.load_kg) if env.loop is not None else 0.0,
         "search_ticks": search.active_ticks if search is not None else 0,
         "strip": None if success else strip,
         "trace": trace if job.trace else None,
@@ -363,6 +366,7 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         "block_height_m": recorded_block_height(loaded.config.extra),  # the task's, as trained
         "payload_kg": recorded_payload(loaded.config.extra),  # the task's, as trained
         "compliance_decoupling": recorded_compliance_decoupling(loaded.config.extra),  # the loop's, as trained
+        "tare_load": recorded_tare_load(loaded.config.extra),  # the estimator's tare, as trained
         "workers": workers,
         "execution": execution,
         "action_steps": action_steps,

@@ -49,6 +49,7 @@ from filic.data.collection import (
     recorded_expert_search,
     recorded_friction_compensation,
     recorded_payload,
+    recorded_tare_load,
 )
 from filic.errors import FilicError
 from filic.estimation.estimators import METHODS
@@ -92,16 +93,16 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
                    command_noise_mm: float | None = None, friction_compensation: float | None = None,
                    estimator: str | None = None, block_height_mm: float | None = None,
                    expert_search: str | None = None, compliance_decoupling: bool | None = None,
-                   payload_g: float | None = None) -> dict[str, Any]:
+                   payload_g: float | None = None, tare_load: bool | None = None) -> dict[str, Any]:
     """Collect (or resume collecting) ``episodes`` expert demonstrations into ``root``.
 
-    ``command_noise_mm`` (DART), ``friction_compensation``, ``estimator``, ``expert_search`` and
-    ``compliance_decoupling`` are ``filic collect``'s recording protocol, and ``block_height_mm`` and ``payload_g``
-    its task (``filic collect --block-height-mm``, ``--payload-g``); None takes a recording as it was made and
-    records a new one with ``DEFAULT_COMMAND_NOISE_MM``, ``DEFAULT_FRICTION_COMPENSATION``, ``DEFAULT_ESTIMATOR``,
-    the fixed block, the direct search, the paper's joint springs and the bare peg. A recording
-    made with other settings than those given is a FilicError, never silently reused or extended. A dataset FILIC
-    did not record (episodes, no FILIC record) is used as it is: never appended to."""
+    ``command_noise_mm`` (DART), ``friction_compensation``, ``estimator``, ``expert_search``,
+    ``compliance_decoupling`` and ``tare_load`` are ``filic collect``'s recording protocol, and ``block_height_mm``
+    and ``payload_g`` its task (``filic collect --block-height-mm``, ``--payload-g``); None takes a recording as it
+    was made and records a new one with ``DEFAULT_COMMAND_NOISE_MM``, ``DEFAULT_FRICTION_COMPENSATION``,
+    ``DEFAULT_ESTIMATOR``, the fixed block, the direct search, the paper's joint springs, the bare peg and the
+    joint-space tare. A recording made with other settings than those given is a FilicError, never silently reused
+    or extended. A dataset FILIC did not record (episodes, no FILIC record) is used as it is: never appended to."""
     from filic.teleop.collect import main as collect_main
 
     if not collection_path(root).exists() and (root / "meta" / "info.json").exists():
@@ -114,7 +115,7 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
     check_protocol(root, record, None if command_noise_mm is None else command_noise_mm / 1000, friction_compensation,
                    estimator, block_height_m=None if block_height_mm is None else block_height_mm / 1000,
                    expert_search=expert_search, compliance_decoupling=compliance_decoupling,
-                   payload_kg=None if payload_g is None else payload_g / 1000)
+                   payload_kg=None if payload_g is None else payload_g / 1000, tare_load=tare_load)
     expert_set: list[str] = []
     if record.get("attempts"):  # a resumed recording goes on as it was made
         expert_set = [f"--expert-set={k}={json.dumps(v)}" for k, v in recorded_expert_overrides(record).items()]
@@ -125,6 +126,7 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
         payload_g = 1000 * recorded_payload(record)
         expert_search = recorded_expert_search(record)
         compliance_decoupling = recorded_compliance_decoupling(record)
+        tare_load = recorded_tare_load(record)
     noise = DEFAULT_COMMAND_NOISE_MM if command_noise_mm is None else command_noise_mm
     compensation = DEFAULT_FRICTION_COMPENSATION if friction_compensation is None else friction_compensation
     if record.get("episodes", 0) >= episodes:
@@ -134,7 +136,8 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
                   "--friction-compensation", f"{compensation:g}", "--estimator", estimator or DEFAULT_ESTIMATOR,
                   "--block-height-mm", f"{block_height_mm or 0.0:g}", "--payload-g", f"{payload_g or 0.0:g}",
                   "--expert-search", expert_search or "direct"]
-                 + (["--decouple-compliance"] if compliance_decoupling else []) + expert_set)
+                 + (["--decouple-compliance"] if compliance_decoupling else [])
+                 + (["--tare-load"] if tare_load else []) + expert_set)
     return load_collection(root)
 
 
@@ -689,7 +692,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                contact_search_mm: float = 0.0, expert_search: str | None = None,
                policy_set: tuple[str, ...] = (), compliance_decoupling: bool | None = None,
                latent: str = "zero", eval_device: str = "cpu", clock_held: bool = True,
-               payload_g: float | None = None) -> dict[str, Any]:
+               payload_g: float | None = None, tare_load: bool | None = None) -> dict[str, Any]:
     t0 = time.perf_counter()
     previous = _previous_invocations(out / "metrics.json")
     _check_policy_set(out, policy_set)
@@ -704,7 +707,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
     data_root = dataset if dataset is not None else out / "dataset"
     collection = timed("collect", ensure_dataset, data_root, demos, seed, workers, image_size,
                        command_noise_mm, friction_compensation, estimator, block_height_mm, expert_search,
-                       compliance_decoupling, payload_g)
+                       compliance_decoupling, payload_g, tare_load)
     specs = [(v + seed_suffix(k), v, seed + k) for k in range(seeds) for v in VARIANTS]
     jobs = default_train_jobs(len(specs)) if train_jobs is None else min(train_jobs, len(specs))
     if jobs > 1 and train_threads is None:
@@ -873,6 +876,9 @@ def recording_note(collection: dict[str, Any]) -> str:
     if payload:
         note += (f"; the tool loaded with 0..{1000 * payload:g} g per episode, unknown to the twin, tared out of the "
                  "wrench only (beyond the paper)")
+    if recorded_tare_load(collection):
+        note += ("; the estimator's tare identifies a load at the tool and follows it through the pose (beyond the "
+                 "paper)")
     search = recorded_expert_search(collection)
     if search != "direct":
         start = "a random start direction each search" if search == "spiral_random" else "starting towards +x"
@@ -969,6 +975,10 @@ def main(argv: list[str]) -> int:
                         help="record with the inner loop's compliance decoupling (filic collect "
                              "--decouple-compliance; the policies run with the recording's; default: a given or "
                              "finished recording's own, off for a new one)")
+    parser.add_argument("--tare-load", action="store_true", default=None,
+                        help="record with the estimator's load tare at the tool (filic collect --tare-load; the "
+                             "policies run with the recording's; default: a given or finished recording's own, off "
+                             "for a new one)")
     parser.add_argument("--train-jobs", type=int, default=None, metavar="J",
                         help="trainings run side by side, one process each (default: "
                              f"{DEFAULT_CPU_TRAIN_JOBS} without CUDA, 1 with it)")
@@ -1018,7 +1028,8 @@ def main(argv: list[str]) -> int:
                    args.seeds, args.dagger_episodes, args.action_steps, args.command_noise_mm,
                    args.friction_compensation, args.estimator, args.train_jobs, args.train_threads,
                    args.block_height_mm, args.contact_search_mm, args.expert_search, tuple(args.set),
-                   args.decouple_compliance, args.latent, eval_device, not args.no_clock_held_eval, args.payload_g)
+                   args.decouple_compliance, args.latent, eval_device, not args.no_clock_held_eval, args.payload_g,
+                   args.tare_load)
     after = ""
     if m["with_clock_held"]:
         after += f"; clock held at {m['with_clock_held']['clock_limit_s']:.2f} s " + ", ".join(

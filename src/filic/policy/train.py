@@ -35,6 +35,7 @@ from filic.data.collection import (
     recorded_estimator,
     recorded_friction_compensation,
     recorded_payload,
+    recorded_tare_load,
     wrist_fovy_of,
 )
 from filic.data.lerobot import LeRobotDataset
@@ -311,6 +312,8 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
                 extra["payload_kg"] = recorded_payload(record)
             if recorded_compliance_decoupling(record):
                 extra["compliance_decoupling"] = True
+            if recorded_tare_load(record):
+                extra["tare_load"] = True
             cfg = dataclasses.replace(cfg, extra={**cfg.extra, **extra})
         seed = args.seed
         torch.manual_seed(seed)

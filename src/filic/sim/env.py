@@ -47,6 +47,7 @@ class EnvConfig:
     wrist_fovy_deg: float | None = None  # the wrist camera's vertical field of view (deg); None: the robot file's
     estimator_stiction: bool = False  # the estimator's static friction band (filic.estimation.estimators)
     compliance_decoupling: bool = False  # the inner loop's decoupled joint stiffness (LoopConfig)
+    tare_load: bool = False  # the estimator's load tare at the tool body (LoopConfig.tare_load_body)
     task: PegInHoleConfig = field(default_factory=PegInHoleConfig)
 
 
@@ -111,11 +112,13 @@ class PegInHoleEnv(gym.Env):
                                 LoopConfig(estimator=self.cfg.estimator, calibration=self.calibration,
                                            friction_compensation=self.cfg.friction_compensation,
                                            estimator_stiction=self.cfg.estimator_stiction,
-                                           compliance_decoupling=self.cfg.compliance_decoupling))
+                                           compliance_decoupling=self.cfg.compliance_decoupling,
+                                           tare_load_body="tool" if self.cfg.tare_load else None))
         obs = self.loop.start()
         self.steps = 0
         return self._observe(obs), {"hole_xy": hole, "block_top_m": self.task.block_top,
-                                    "payload_kg": self.task.payload_kg, "success": False}
+                                    "payload_kg": self.task.payload_kg, "tare_load_kg": self.loop.estimator.load_kg,
+                                    "success": False}
 
     def step(self, action):
         if self.loop is None:

@@ -86,6 +86,7 @@ class CollectJob:
     compliance_decoupling: bool = False
     expert_overrides: dict[str, Any] | None = None  # filic collect --expert-set (ExpertConfig field: value)
     payload_kg: float = 0.0
+    tare_load: bool = False  # the estimator's load tare at the tool (LoopConfig.tare_load_body)
 
 
 _ENV: Any = None
@@ -98,7 +99,7 @@ def _worker_env(job: CollectJob) -> Any:
 
     cfg = EnvConfig(profile=job.profile, estimator=job.estimator, image_hw=job.image_hw,
                     friction_compensation=job.friction_compensation,
-                    compliance_decoupling=job.compliance_decoupling,
+                    compliance_decoupling=job.compliance_decoupling, tare_load=job.tare_load,
                     task=PegInHoleConfig(perturb_height_m=job.block_height_m, payload_kg=job.payload_kg))
     if _ENV is None or _ENV.cfg != cfg:
         _ENV = PegInHoleEnv(cfg)
@@ -153,6 +154,7 @@ def run_expert_attempt(job: CollectJob) -> dict[str, Any]:
         "hole_xy": [float(x) for x in info["hole_xy"]],
         "block_top_m": float(env.task.block_top),
         "payload_kg": float(env.task.payload_kg),
+        "tare_load_kg": float(env.loop.estimator.load_kg),
     }
 
 
@@ -224,7 +226,8 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
                      video: str | None = None, command_noise_m: float = 0.0,
                      friction_compensation: float = 0.0, block_height_m: float = 0.0,
                      expert_search: str = "direct", compliance_decoupling: bool = False,
-                     expert_overrides: dict[str, Any] | None = None, payload_kg: float = 0.0) -> dict[str, Any]:
+                     expert_overrides: dict[str, Any] | None = None, payload_kg: float = 0.0,
+                     tare_load: bool = False) -> dict[str, Any]:
     """Record ``episodes`` successful expert demonstrations into ``root`` (resuming if it exists).
 
     ``command_noise_m`` > 0: DART (Laskey et al. 2017). The robot executes the expert's command plus Gaussian
@@ -239,7 +242,10 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     (``filic.control.impedance.decoupled_stiffness``), kept in the record. ``expert_overrides``: scripted-expert
     settings changed from ``ExpertConfig``'s defaults (field: value, ``--expert-set``), kept in the record.
     ``payload_kg`` > 0: the tool carries an extra mass uniform in 0..this (kg) each episode, which the digital twin
-    does not know (``PegInHoleConfig.payload_kg``), kept in the record and each episode's draw in its metadata."""
+    does not know (``PegInHoleConfig.payload_kg``), kept in the record and each episode's draw in its metadata.
+    ``tare_load``: the estimator's tare identifies a point load at the tool and follows it through the pose
+    (``filic.estimation.estimators``, track_load), kept in the record and each episode's identified load (kg) in
+    its metadata."""
     from filic.sim.env import EnvConfig, wrist_fovy_of_robot
     from filic.teleop.expert import EXPERT_VERSION, expert_config
 
@@ -254,7 +260,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     record["attempts"] = [a for a in record["attempts"] if a["saved"] is False or a["episode"] < writer.num_episodes]
     previous_seconds = float(record.get("seconds") or 0.0)
     check_protocol(root, record, command_noise_m, friction_compensation, estimator, EXPERT_VERSION, block_height_m,
-                   expert_search, compliance_decoupling, overrides, payload_kg)
+                   expert_search, compliance_decoupling, overrides, payload_kg, tare_load)
     record.update(task="peg_in_hole", seed=seed, profile=profile, estimator=estimator, image_hw=list(image_hw),
                   camera_supersample=supersample, wrist_fovy_deg=fovy, video=writer.video_quality,
                   command_noise_m=command_noise_m, friction_compensation=friction_compensation,
@@ -267,6 +273,8 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
         record["expert_search"] = expert_search
     if compliance_decoupling:  # absent: the paper's joint springs (records from before the setting read the same)
         record["compliance_decoupling"] = True
+    if tare_load:  # absent: the paper's joint-space tare (records from before the setting read the same)
+        record["tare_load"] = True
     if overrides:  # absent: ExpertConfig's defaults (records from before the setting read the same)
         record["expert_overrides"] = {k: list(v) if isinstance(v, tuple) else v for k, v in overrides.items()}
     next_attempt = 1 + max((a["attempt"] for a in record["attempts"]), default=-1)
@@ -277,7 +285,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
         return record
     jobs = [CollectJob(a, seed + a, corrective_attempt(a), image_hw, profile, estimator, command_noise_m,
                        friction_compensation, block_height_m, expert_search, compliance_decoupling, overrides or None,
-                       payload_kg)
+                       payload_kg, tare_load)
             for a in range(next_attempt, max_attempts)]
     bar = progress(range(remaining), desc="collect", total=remaining)
     bar_iter = iter(bar)
@@ -293,6 +301,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
                     "events": [[name, int(step)] for name, step in result["events"]],
                     "hole_xy": result["hole_xy"], "block_top_m": result["block_top_m"],
                     **({"payload_kg": result["payload_kg"]} if payload_kg else {}),
+                    **({"tare_load_kg": result["tare_load_kg"]} if tare_load else {}),
                 })
                 saved = True
                 next(bar_iter, None)
@@ -438,6 +447,11 @@ def main(argv: list[str]) -> int:
                         "estimator's tare at each episode's start removes it from the wrench estimate, the measured "
                         "joint torques keep it (beyond the paper; default 0: the bare peg); evaluation then draws its "
                         "trials the same way (scripted expert only)")
+    parser.add_argument("--tare-load", action="store_true",
+                        help="the estimator's tare at each episode's start also identifies a point mass at the tool's "
+                        "centre of mass and subtracts its gravity at the present pose afterwards, instead of only a "
+                        "fixed joint-space bias (beyond the paper; for --payload-g); training and evaluation then run "
+                        "the estimator the same way (scripted expert only)")
     parser.add_argument("--expert-search", choices=list(EXPERT_SEARCHES), default="direct",
                         help="how the scripted expert searches once the peg lands on the face: 'direct' slides "
                         "towards the hole it sees (the paper's correction), 'spiral' searches blind around where it "
@@ -457,9 +471,9 @@ def main(argv: list[str]) -> int:
         raise FilicError("--episodes must be at least 1")
     check_protocol_flags(args.command_noise_mm, args.friction_compensation, args.block_height_mm, args.payload_g)
     if (args.command_noise_mm or args.block_height_mm or args.payload_g or args.expert_search != "direct"
-            or args.decouple_compliance or args.expert_set) and args.teleop:
-        raise FilicError("--command-noise-mm, --block-height-mm, --payload-g, --expert-search, --expert-set and "
-                         "--decouple-compliance are for the scripted expert only")
+            or args.decouple_compliance or args.expert_set or args.tare_load) and args.teleop:
+        raise FilicError("--command-noise-mm, --block-height-mm, --payload-g, --expert-search, --expert-set, "
+                         "--decouple-compliance and --tare-load are for the scripted expert only")
     from filic.settings import parse_set
     from filic.teleop.expert import expert_config
 
@@ -485,7 +499,7 @@ def main(argv: list[str]) -> int:
                                   friction_compensation=args.friction_compensation,
                                   block_height_m=args.block_height_mm / 1000, expert_search=args.expert_search,
                                   compliance_decoupling=args.decouple_compliance, expert_overrides=expert_overrides,
-                                  payload_kg=args.payload_g / 1000)
+                                  payload_kg=args.payload_g / 1000, tare_load=args.tare_load)
     size_mb = sum(p.stat().st_size for p in root.rglob("*") if p.is_file() and ".cache" not in p.parts) / 1e6
     record["dataset_size_mb"] = size_mb
     write_json(collection_path(root), record)

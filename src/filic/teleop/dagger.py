@@ -40,6 +40,7 @@ from filic.data.collection import (
     recorded_expert_version,
     recorded_friction_compensation,
     recorded_payload,
+    recorded_tare_load,
     wrist_fovy_of,
 )
 from filic.errors import FilicError
@@ -186,6 +187,10 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     if trained_payload != payload_kg:
         raise FilicError(f"the checkpoint was trained with a tool payload of 0..{1000 * trained_payload:g} g, {demos} "
                          f"was recorded with 0..{1000 * payload_kg:g} g")
+    trained_load_tare = recorded_tare_load(policy.config.extra)
+    if trained_load_tare != recorded_tare_load(record):
+        raise FilicError(f"the checkpoint was trained {'with' if trained_load_tare else 'without'} the estimator's "
+                         f"load tare, {demos} was recorded {'without' if trained_load_tare else 'with'} it")
     trained_on = recorded_estimator(policy.config.extra)
     if trained_on != estimator:
         raise FilicError(f"the checkpoint was trained on the {trained_on} estimate, {demos} was recorded with "
