@@ -70,10 +70,13 @@ def test_no_payload_draws_the_same_episodes_and_bad_payloads_are_refused() -> No
 
 
 def test_the_load_tare_follows_the_payload_where_the_joint_tare_does_not() -> None:
-    """``EnvConfig(tare_load=True)``: the estimator identifies the payload at the tare (a little light: friction
-    holds part of it at rest) and, after a move through free air, its estimate stays nearer the plant's truth (no
-    contact: 0) than the fixed joint tare's, on the same episode."""
+    """``EnvConfig(tare_load=True)``: after the arm has come to rest under the load (LOAD_SETTLE_S), the estimator
+    identifies the payload at the tare (exactly on the ideal plant; on the default one the twin's link-mass errors
+    come with it) and, after a move through free air, its estimate stays nearer the plant's truth (no contact: 0)
+    than the fixed joint tare's, on the same episode."""
     task = PegInHoleConfig(payload_kg=0.8)
+    _, info = PegInHoleEnv(EnvConfig(profile="ideal", render=False, tare_load=True, task=task)).reset(seed=4)
+    assert info["tare_load_kg"] == pytest.approx(info["payload_kg"], rel=0.03)
     joint, load = (PegInHoleEnv(EnvConfig(render=False, tare_load=t, task=task)) for t in (False, True))
     errors, seed = [], 4  # a heavy draw (0.78 kg)
     for env in (joint, load):
@@ -84,5 +87,5 @@ def test_the_load_tare_follows_the_payload_where_the_joint_tare_does_not() -> No
             obs, *_ = env.step(start + (goal - start) * min(1.0, (k + 1) / 35))
         errors.append(np.linalg.norm(obs["observation.wrench"][:3] - obs["observation.wrench_true"][:3]))
         env.close()
-    assert info["payload_kg"] > 0.6 and info["tare_load_kg"] == pytest.approx(info["payload_kg"], rel=0.2)
-    assert errors[1] < 0.6 * errors[0]
+    assert info["payload_kg"] > 0.6 and info["tare_load_kg"] == pytest.approx(info["payload_kg"], rel=0.12)
+    assert errors[1] < 0.4 * errors[0]

@@ -30,6 +30,10 @@ from filic.sim.plant import Plant
 from filic.sim.tasks.peg_in_hole import PegInHoleConfig, PegInHoleTask, add_peg_in_hole
 
 CAMERAS = ("eye_arm", "eye_side")
+# a load tare first holds the start pose this long (s): under a load the feed-forward does not know the arm sags and
+# rings for about half a second, and a tare inside that reads the spring's torque short of the load's (1 kg, the
+# ideal plant: 81-88 % of the mass after the loop's usual 2 ticks, 100-101 % after 1 s; docs/experiments.md)
+LOAD_SETTLE_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -47,7 +51,7 @@ class EnvConfig:
     wrist_fovy_deg: float | None = None  # the wrist camera's vertical field of view (deg); None: the robot file's
     estimator_stiction: bool = False  # the estimator's static friction band (filic.estimation.estimators)
     compliance_decoupling: bool = False  # the inner loop's decoupled joint stiffness (LoopConfig)
-    tare_load: bool = False  # the estimator's load tare at the tool body (LoopConfig.tare_load_body)
+    tare_load: bool = False  # the estimator's load tare at the tool (LoopConfig.tare_load_body) after LOAD_SETTLE_S
     task: PegInHoleConfig = field(default_factory=PegInHoleConfig)
 
 
@@ -113,12 +117,17 @@ class PegInHoleEnv(gym.Env):
                                            friction_compensation=self.cfg.friction_compensation,
                                            estimator_stiction=self.cfg.estimator_stiction,
                                            compliance_decoupling=self.cfg.compliance_decoupling,
-                                           tare_load_body="tool" if self.cfg.tare_load else None))
+                                           tare_load_body="tool" if self.cfg.tare_load else None,
+                                           settle_ticks=self._settle_ticks()))
         obs = self.loop.start()
         self.steps = 0
         return self._observe(obs), {"hole_xy": hole, "block_top_m": self.task.block_top,
                                     "payload_kg": self.task.payload_kg, "tare_load_kg": self.loop.estimator.load_kg,
                                     "success": False}
+
+    def _settle_ticks(self) -> int:
+        """The loop's hold before the tare (host ticks): LoopConfig's default, LOAD_SETTLE_S for a load tare."""
+        return round(LOAD_SETTLE_S * LoopConfig.host_hz) if self.cfg.tare_load else LoopConfig.settle_ticks
 
     def step(self, action):
         if self.loop is None:

@@ -448,10 +448,11 @@ def main(argv: list[str]) -> int:
                         "joint torques keep it (beyond the paper; default 0: the bare peg); evaluation then draws its "
                         "trials the same way (scripted expert only)")
     parser.add_argument("--tare-load", action="store_true",
-                        help="the estimator's tare at each episode's start also identifies a point mass at the tool's "
-                        "centre of mass and subtracts its gravity at the present pose afterwards, instead of only a "
-                        "fixed joint-space bias (beyond the paper; for --payload-g); training and evaluation then run "
-                        "the estimator the same way (scripted expert only)")
+                        help="the estimator's tare at each episode's start waits 1 s for the arm to come to rest, "
+                        "then also identifies a point mass at the tool's centre of mass and subtracts its gravity at "
+                        "the present pose afterwards, instead of only a fixed joint-space bias (beyond the paper; for "
+                        "--payload-g); training and evaluation then run the estimator the same way (scripted expert "
+                        "only)")
     parser.add_argument("--expert-search", choices=list(EXPERT_SEARCHES), default="direct",
                         help="how the scripted expert searches once the peg lands on the face: 'direct' slides "
                         "towards the hole it sees (the paper's correction), 'spiral' searches blind around where it "
