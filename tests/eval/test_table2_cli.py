@@ -82,7 +82,8 @@ def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
     argv = ["experiment", "table2", "--out", str(out), "--demos", "3", "--trials", "1", "--steps", "2",
             "--workers", "1", "--no-ensemble-eval", "--dagger-episodes", "1", "--image-size", "32x48",
             "--action-steps", "3", "--train-jobs", "1", "--train-threads", "1", "--block-height-mm", "2",
-            "--payload-g", "200", "--tare-load", "--expert-search", "spiral", "--decouple-compliance", "--set", "episode_time=true",
+            "--payload-g", "200", "--tare-load", "--expert-search", "spiral", "--decouple-compliance",
+            "--set", "episode_time=true",
             "--set", "motion_ticks=2"]
     assert cli_main(argv) == 0
     m = json.loads((out / "metrics.json").read_text())
