@@ -89,3 +89,5 @@ def test_the_load_tare_follows_the_payload_where_the_joint_tare_does_not() -> No
         env.close()
     assert info["payload_kg"] > 0.6 and info["tare_load_kg"] == pytest.approx(info["payload_kg"], rel=0.12)
     assert errors[1] < 0.4 * errors[0]
+    with pytest.raises(FilicError, match="hold before the tare"):
+        PegInHoleEnv(EnvConfig(render=False, tare_settle_s=-1.0))

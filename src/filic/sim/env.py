@@ -52,6 +52,7 @@ class EnvConfig:
     estimator_stiction: bool = False  # the estimator's static friction band (filic.estimation.estimators)
     compliance_decoupling: bool = False  # the inner loop's decoupled joint stiffness (LoopConfig)
     tare_load: bool = False  # the estimator's load tare at the tool (LoopConfig.tare_load_body) after LOAD_SETTLE_S
+    tare_settle_s: float | None = None  # hold the start pose this long (s) before the tare; None: as tare_load says
     task: PegInHoleConfig = field(default_factory=PegInHoleConfig)
 
 
@@ -70,6 +71,8 @@ class PegInHoleEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
 
     def __init__(self, config: EnvConfig = EnvConfig()) -> None:
+        if config.tare_settle_s is not None and not 0.0 <= config.tare_settle_s <= 10.0:
+            raise FilicError(f"the hold before the tare must be 0 to 10 s, got {config.tare_settle_s:g} s")
         if config.wrist_fovy_deg is not None and not 1.0 <= config.wrist_fovy_deg <= 170.0:
             raise FilicError(f"the wrist camera's field of view must be 1 to 170 deg, got {config.wrist_fovy_deg:g}")
         self.cfg = config
@@ -126,7 +129,10 @@ class PegInHoleEnv(gym.Env):
                                     "success": False}
 
     def _settle_ticks(self) -> int:
-        """The loop's hold before the tare (host ticks): LoopConfig's default, LOAD_SETTLE_S for a load tare."""
+        """The loop's hold before the tare (host ticks): ``tare_settle_s`` if given, else LOAD_SETTLE_S for a load
+        tare and LoopConfig's default for the joint tare."""
+        if self.cfg.tare_settle_s is not None:
+            return max(1, round(self.cfg.tare_settle_s * LoopConfig.host_hz))
         return round(LOAD_SETTLE_S * LoopConfig.host_hz) if self.cfg.tare_load else LoopConfig.settle_ticks
 
     def step(self, action):
