@@ -40,8 +40,8 @@ def test_the_plant_carries_the_payload_and_only_the_wrench_is_tared(envs) -> Non
     assert twin.body_mass[mujoco.mj_name2id(twin, mujoco.mjtObj.mjOBJ_BODY, "tool")] == pytest.approx(
         bare.plant.model.body_mass[tool])  # the twin never hears of it
     # held at the start for 0.4 s: the joints hold the extra weight, a vertical force of about m g at the tool;
-    # the estimate, tared at the episode's start, takes most of it out (the arm creeps on as friction lets go after
-    # the tare, which leaves a part, mostly in x)
+    # the estimate, tared at the episode's start, takes most of it out (the tare comes two ticks in, while the arm
+    # still sags and rings under the load the feed-forward does not know, which leaves a part, mostly in x)
     hold = obs_bare["observation.state"][:3].astype(float).copy()
     for _ in range(10):
         obs_bare, *_ = bare.step(hold)
