@@ -9,7 +9,7 @@ import pytest
 
 from filic.cli import main as cli_main
 from filic.errors import FilicError
-from filic.eval.table2 import _check_trained_with
+from filic.eval.table2 import _check_trained_with, _payload_lines, successes_by_payload
 from filic.policy import checkpoint as ckpt
 from filic.policy.side_by_side import threads_per_job
 from filic.sim.tasks.peg_in_hole import BLOCK_TOP_M
@@ -103,6 +103,12 @@ def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
     assert "inner loop with compliance decoupling" in (out / "report.md").read_text()
     assert "the tool loaded with 0..200 g per episode" in (out / "report.md").read_text()
     assert "the estimator's tare identifies a load at the tool" in (out / "report.md").read_text()
+    by_payload = m["by_payload"]  # each trial in one payload range, from its own recorded payload
+    assert by_payload["edges_kg"] == pytest.approx([0.0, 0.2 / 3, 0.4 / 3, 0.2])
+    for v in ("pos", "pos_jt", "pos_ef"):
+        cells = by_payload["results"][v]
+        assert sum(c["trials"] for c in cells) == 1 and sum(c["successes"] for c in cells) == m[v]["successes"]
+    assert "## By the tool's payload" in (out / "report.md").read_text()
     # the perturbed block and the payload go from the recording into every checkpoint, the trials draw them alike
     for name in ("pos", "pos_ef_dagger"):
         extra = ckpt.load_config(ckpt.resolve(out / "runs" / name)).extra
@@ -260,3 +266,24 @@ def test_table2_uses_a_dataset_filic_did_not_record_as_it_is(tmp_path: Path, mon
     got = table2.ensure_dataset(ds, 150, 0, 1, "16x16", command_noise_mm=1.5)
     assert got == {"episodes": 1, "recorded_elsewhere": True}
     assert table2.recording_words(got) == "a dataset FILIC did not record, used as it is"
+
+
+def test_successes_by_payload_put_each_trial_in_one_range() -> None:
+    """Equal thirds of 0..0.3 kg, [a, b) and the last closed: a trial on an edge counts once, in the range above it;
+    the heaviest possible load in the last; no payload or a trial without its own gives None (no report section)."""
+    def trials(*rows):
+        return [{"per_trial": [{"payload_kg": kg, "success": ok} for kg, ok in rows]}]
+
+    evals = {"pos": trials((0.0, True), (0.1, False), (0.15, True), (0.3, False)),
+             "pos_ef": trials((0.05, True), (0.2, True))}
+    got = successes_by_payload(evals, 0.3)
+    assert got["results"]["pos"] == [{"successes": 1, "trials": 1}, {"successes": 1, "trials": 2},
+                                     {"successes": 0, "trials": 1}]
+    assert got["results"]["pos_ef"] == [{"successes": 1, "trials": 1}, {"successes": 0, "trials": 0},
+                                        {"successes": 1, "trials": 1}]
+    lines = "\n".join(_payload_lines(got))
+    assert "| 0-100 g | 100-200 g | 200-300 g |" in lines
+    assert "| EE position | 1/1 (100%) | 1/2 (50%) | 0/1 (0%) |" in lines
+    assert "| 0/0 |" in lines
+    assert successes_by_payload(evals, 0.0) is None and _payload_lines(None) == []
+    assert successes_by_payload({"pos": [{"per_trial": [{"success": True}]}]}, 0.3) is None

@@ -31,6 +31,7 @@ Without CUDA the trainings run side by side, ``DEFAULT_CPU_TRAIN_JOBS`` processe
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import time
 from pathlib import Path
@@ -80,6 +81,7 @@ DEFAULT_ESTIMATOR = "inverse_dynamics"
 # Trainings at once on a machine without CUDA (``--train-jobs``): the three variants side by side, the cores shared
 # out (filic.policy.side_by_side). With CUDA one at a time, each with the whole device.
 DEFAULT_CPU_TRAIN_JOBS = 3
+PAYLOAD_BINS = 3  # the report's payload ranges (--payload-g): equal thirds of 0..the recording's payload
 
 
 def default_train_jobs(trainings: int) -> int:
@@ -272,6 +274,46 @@ def pool_evaluations(evals: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def successes_by_payload(evals: dict[str, list[dict[str, Any]]], top_kg: float,
+                         bins: int = PAYLOAD_BINS) -> dict[str, Any] | None:
+    """Per variant, its successes and trials (pooled over the seeds) in ``bins`` equal ranges of the tool's payload
+    0..``top_kg`` (kg; each trial in one range, [a, b), the last closed); None without a payload, or where a trial did
+    not record its own (``scripts/success_by_payload.py`` draws those again)."""
+    if top_kg <= 0:
+        return None
+    import numpy as np
+
+    edges = np.linspace(0.0, top_kg, bins + 1)
+    results: dict[str, list[dict[str, int]]] = {}
+    for v, ev in evals.items():
+        trials = [t for e in ev for t in e["per_trial"]]
+        if any("payload_kg" not in t for t in trials):
+            return None
+        load = np.array([float(t["payload_kg"]) for t in trials])
+        ok = np.array([bool(t["success"]) for t in trials])
+        which = np.minimum(np.searchsorted(edges, load, side="right") - 1, bins - 1)
+        results[v] = [{"successes": int(ok[which == k].sum()), "trials": int((which == k).sum())}
+                      for k in range(bins)]
+    return {"edges_kg": edges.tolist(), "results": results}
+
+
+def _payload_lines(by_payload: dict[str, Any] | None) -> list[str]:
+    """The report's successes per payload range (``successes_by_payload``; nothing without a payload)."""
+    if not by_payload:
+        return []
+    edges = by_payload["edges_kg"]
+    ranges = [f"{1000 * a:.0f}-{1000 * b:.0f} g" for a, b in itertools.pairwise(edges)]
+    lines = ["", "## By the tool's payload", "",
+             "Successes per range of the trial's payload (the extra tool mass the twin does not know, `--payload-g`), "
+             "pooled over the training seeds:", "",
+             "| proprioceptive input | " + " | ".join(ranges) + " |", "|---|" + "---|" * len(ranges)]
+    for v, cells in by_payload["results"].items():
+        words = [f"{c['successes']}/{c['trials']}" + (f" ({100 * c['successes'] / c['trials']:.0f}%)" if c["trials"]
+                                                        else "") for c in cells]
+        lines.append(f"| {LABELS[v]} | " + " | ".join(words) + " |")
+    return lines
+
+
 def _reads_episode_clock(run: Path) -> bool:
     """Whether the policy trained in ``run`` reads the episode clock (``episode_time``)."""
     from filic.policy import checkpoint as ckpt
@@ -335,7 +377,8 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
                  leakage_search: dict[str, list[float]] | None = None,
                  demo_landing_mm_s: list[float] | None = None,
                  ensembled_comparisons: dict[str, dict[str, float]] | None = None,
-                 within: dict[str, Any] | None = None, held: dict[str, Any] | None = None) -> Path:
+                 within: dict[str, Any] | None = None, held: dict[str, Any] | None = None,
+                 by_payload: dict[str, Any] | None = None) -> Path:
     """``report.md``: our table beside the paper's, intervals, tests, training figures."""
     lines = [f"# Table II in simulation\n\n{header}\n",
              "| proprioceptive input | ours: success (95% Wilson CI) | successes | paper | mean time (s) | "
@@ -358,6 +401,7 @@ def write_report(out: Path, results: dict[str, dict[str, Any]], comparisons: dic
     lines += ["", "## Differences between variants", "", *_comparison_table("comparison", comparisons)]
     lines += _within_lines(within, held is not None)
     lines += _held_lines(held)
+    lines += _payload_lines(by_payload)
     lines += _failure_lines(results)
     lines += _landing_lines(results, demo_landing_mm_s)
     if dagger:
@@ -777,6 +821,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
     leak, leak_search = cue_leakage(data_root, seed)
     demo_landing = demonstration_landings(demo_data)
     within = within_demonstration_time(demo_times, results, ensembled)
+    by_payload = successes_by_payload(chunk_evals, recorded_payload(collection))
     seconds = time.perf_counter() - t0
     invocations = [*previous, {"seconds": round(seconds, 1), "stages": stage_s}]
     ran = ", ".join(f"{k} {v / 60:.1f}" for k, v in stage_s.items() if v >= 1.0) or "nothing (all reused)"
@@ -797,13 +842,13 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                (("FILIC, clock held at the demonstrations' end", held["results"] if held else None),
                 ("FILIC + one DAgger round", dagger["results"] if dagger else None)))
     write_report(out, results, comparisons, header, runs, ensembled, leak, dagger, action_steps, searched,
-                 leak_search, demo_landing, ensembled_comparisons, within, held)
+                 leak_search, demo_landing, ensembled_comparisons, within, held, by_payload)
     metrics: dict[str, Any] = {**results, "demos": collection.get("episodes"), "preset": preset,
                                "comparisons": comparisons, "trials": trials, "seeds": seeds, "seconds": seconds,
                                "invocations": invocations, "cue_leakage_r2": leak,
                                "cue_leakage_search_r2": leak_search,
                                "demonstration_landing_speed_mm_s": demo_landing,
-                               "within_demonstration_time": within,
+                               "within_demonstration_time": within, "by_payload": by_payload,
                                "paper": PAPER, "execution": "chunk", "action_steps": action_steps, "latent": latent,
                                "eval_device": eval_device,
                                "with_temporal_ensembling": ensembled,
