@@ -76,6 +76,8 @@ class WrenchEstimator:
         self.load_kg = 0.0  # the load tare's point mass at the load body's centre of mass (kg; 0 without)
         self._load_body = -1  # twin body id of the load (track_load), -1: a joint-space tare only
         self._load_jac = np.zeros((3, m.nv))
+        self._load_torque = np.zeros(m.nv)
+        self._up = -m.opt.gravity.copy()  # m/s^2, world: what holds a mass up against gravity
 
     def reset(self) -> None:
         """Forget filter state (not the tare)."""
@@ -98,7 +100,7 @@ class WrenchEstimator:
         if self.friction is not None:
             residual = residual - self.friction.torque(v)
         if self.load_kg != 0.0:
-            residual = residual - self.load_kg * self._load_torque_per_kg()
+            residual = residual - self._load_torque_per_kg() * self.load_kg
         residual = residual - self.bias
         if self.stiction and self.friction is not None and not self._taring:
             band = self.friction.static_band(v)
@@ -144,10 +146,10 @@ class WrenchEstimator:
         self._load_body = found
 
     def _load_torque_per_kg(self) -> np.ndarray:
-        """a(q) = -J_com(q)^T g (Nm/kg): the joint torque that holds 1 kg at the load body's centre of mass."""
-        d, b = self._d, self._load_body
-        mujoco.mj_jac(self._m, d, self._load_jac, None, d.xipos[b], b)
-        a = -(self._m.opt.gravity @ self._load_jac)
+        """a(q) = -J_com(q)^T g (Nm/kg): the joint torque that holds 1 kg at the load body's centre of mass (a
+        buffer, overwritten by the next call)."""
+        mujoco.mj_jacBodyCom(self._m, self._d, self._load_jac, None, self._load_body)
+        a = np.dot(self._up, self._load_jac, out=self._load_torque)
         return a if self._direct else a[self.twin.vadr]
 
     def tare(self, states: list[JointState]) -> np.ndarray:
@@ -168,7 +170,7 @@ class WrenchEstimator:
                 self.update(s)
                 residuals.append(self.residual.copy())
                 if self._load_body >= 0:
-                    per_kg.append(self._load_torque_per_kg())
+                    per_kg.append(self._load_torque_per_kg().copy())  # a view of a buffer: copied
         finally:
             self._taring = False
         bias = np.mean(residuals, axis=0)
