@@ -233,7 +233,8 @@ def test_load_tare_identifies_a_tool_load_and_follows_it_through_the_pose(robot)
     load = make_estimator("inverse_dynamics", DigitalTwin(robot))
     load.track_load("tool")
     joint.tare(readings(q0))
-    load.tare(readings(q0))
+    # tare readings that wobble a little: the fit uses every reading's own pose
+    load.tare([*readings(q0 + np.array([0.0, 0.05, -0.04, 0.0, 0.03, 0.0]))[:1], *readings(q0)])
     assert joint.load_kg == 0.0 and load.load_kg == pytest.approx(0.5, abs=1e-9)
     for est in (joint, load):
         np.testing.assert_allclose(est.update(readings(q0)[0]), 0.0, atol=1e-9)  # the same at the tare's pose
