@@ -7,6 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from filic.control.runtime import LOAD_SETTLE_S, LoopConfig
 from filic.errors import FilicError
 from filic.sim.env import EnvConfig, PegInHoleEnv
 from filic.sim.tasks.peg_in_hole import PegInHoleConfig, PegInHoleTask, add_peg_in_hole
@@ -91,3 +92,8 @@ def test_the_load_tare_follows_the_payload_where_the_joint_tare_does_not() -> No
     assert errors[1] < 0.4 * errors[0]
     with pytest.raises(FilicError, match="hold before the tare"):
         PegInHoleEnv(EnvConfig(render=False, tare_settle_s=-1.0))
+    # the loop's own default, for any robot: 2 ticks before the joint tare, LOAD_SETTLE_S before a load tare
+    assert LoopConfig().settle() == 2 and LoopConfig(tare_load_body="tool").settle() == round(LOAD_SETTLE_S * 250)
+    assert LoopConfig(tare_load_body="tool", settle_ticks=5).settle() == 5
+    with pytest.raises(FilicError, match="settle_ticks >= 1"):
+        LoopConfig(settle_ticks=0).validate()

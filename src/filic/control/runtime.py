@@ -61,6 +61,12 @@ class Steppable(Protocol):
     def step(self, n: int = 1) -> None: ...
 
 
+# a load tare first holds the start pose this long (s): under a load the feed-forward does not know the arm sags and
+# rings for about half a second, and a tare inside that reads the spring's torque short of the load's (1 kg, the
+# ideal plant: 81-88 % of the mass after the joint tare's 2 ticks, 100-101 % after 1 s; docs/experiments.md)
+LOAD_SETTLE_S = 1.0
+
+
 @dataclass(frozen=True)
 class LoopConfig:
     """Rates, gains, estimator and limits of the inner loop. Gains ``None`` = the robot config's."""
@@ -74,7 +80,9 @@ class LoopConfig:
     kd_nm_s_per_rad: tuple[float, ...] | None = None
     velocity_feedforward: bool | None = None  # v_hat = d(q_hat)/dt; None: as the gain set says
     coriolis: bool = True  # tau_hat = g + C v (False: gravity only)
-    settle_ticks: int = 2  # host ticks holding with feed-forward at start before any estimate (>= 1)
+    # host ticks holding with feed-forward at start before any estimate (>= 1); None: 2, or LOAD_SETTLE_S with a
+    # load tare (``settle``)
+    settle_ticks: int | None = None
     tare_ticks: int = 25  # host ticks of still readings to tare the estimator at start (0: no tare)
     # the tare identifies a point load at this body's centre of mass and follows it through the pose (a gripper's
     # unknown object; filic.estimation.estimators, track_load); None: the paper's fixed joint-space tare
@@ -98,6 +106,13 @@ class LoopConfig:
     # a hold on bad readings re-sends the last command, its cross terms as they were)
     compliance_decoupling: bool = False
 
+    def settle(self) -> int:
+        """Host ticks of holding before the tare: ``settle_ticks``, or by default 2 for the joint tare and
+        LOAD_SETTLE_S for a load tare."""
+        if self.settle_ticks is not None:
+            return self.settle_ticks
+        return round(LOAD_SETTLE_S * self.host_hz) if self.tare_load_body is not None else 2
+
     def validate(self) -> LoopConfig:
         for name in ("outer_hz", "host_hz", "motor_hz"):
             value = getattr(self, name)
@@ -109,9 +124,9 @@ class LoopConfig:
             raise FilicError(f"unknown estimator method {self.estimator!r} (known: {', '.join(METHODS)})")
         if self.clock not in ("auto", "sim", "wall"):
             raise FilicError(f"unknown clock {self.clock!r} (known: auto, sim, wall)")
-        if self.tare_ticks < 0 or self.settle_ticks < 1:
+        if self.tare_ticks < 0 or self.settle() < 1:
             raise FilicError(f"tare_ticks must be >= 0 and settle_ticks >= 1, got {self.tare_ticks}, "
-                             f"{self.settle_ticks}")
+                             f"{self.settle()}")
         if not (math.isfinite(self.friction_compensation) and 0.0 <= self.friction_compensation <= 1.0):
             raise FilicError(f"friction_compensation must be in 0..1, got {self.friction_compensation}")
         if self.friction_compensation > 0 and self.calibration is None:
@@ -327,7 +342,8 @@ class ControlLoop:
         self.started = True
         self._wall_t0 = time.perf_counter()
         readings = []
-        for k in range(self.cfg.settle_ticks + self.cfg.tare_ticks):
+        settle = self.cfg.settle()
+        for k in range(settle + self.cfg.tare_ticks):
             tau_hat = self.feedforward.compute(self.state.q, self.state.v)
             cmd = self.law.command(self.q_set, tau_hat, t=self.t)
             self.robot.send(cmd)
@@ -338,7 +354,7 @@ class ControlLoop:
             if state is not None and not stale:
                 state.validate(self.n)
                 self.state = state
-                if k >= self.cfg.settle_ticks:
+                if k >= settle:
                     readings.append(state)
         if readings:
             self.estimator.tare(readings)

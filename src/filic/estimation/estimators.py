@@ -23,7 +23,8 @@ m in kg, negative where the twin's tool is the heavier), and a joint bias r - m 
 afterwards, the load's torque at the present pose: a gripper holding an object the twin does not know reads no
 force wherever the arm moves, where a fixed joint bias is right only at the tare's pose. At the tare's pose the two
 agree. The readings must be at rest: an arm still sagging under a load its feed-forward does not know reads short
-of it (``filic.sim.env.LOAD_SETTLE_S``). Measured in docs/experiments.md (thirty-sixth session).
+of it (``filic.control.runtime.LOAD_SETTLE_S``, the loop's default hold before a load tare). Measured in
+docs/experiments.md (thirty-sixth session).
 
 ``stiction = True`` (beyond the paper; needs the friction model) treats the part of each joint's residual that
 friction could be holding as unknown: at rest a joint spring's torque of up to F_c can be held by friction

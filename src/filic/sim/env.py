@@ -30,10 +30,6 @@ from filic.sim.plant import Plant
 from filic.sim.tasks.peg_in_hole import PegInHoleConfig, PegInHoleTask, add_peg_in_hole
 
 CAMERAS = ("eye_arm", "eye_side")
-# a load tare first holds the start pose this long (s): under a load the feed-forward does not know the arm sags and
-# rings for about half a second, and a tare inside that reads the spring's torque short of the load's (1 kg, the
-# ideal plant: 81-88 % of the mass after the loop's usual 2 ticks, 100-101 % after 1 s; docs/experiments.md)
-LOAD_SETTLE_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -51,8 +47,8 @@ class EnvConfig:
     wrist_fovy_deg: float | None = None  # the wrist camera's vertical field of view (deg); None: the robot file's
     estimator_stiction: bool = False  # the estimator's static friction band (filic.estimation.estimators)
     compliance_decoupling: bool = False  # the inner loop's decoupled joint stiffness (LoopConfig)
-    tare_load: bool = False  # the estimator's load tare at the tool (LoopConfig.tare_load_body) after LOAD_SETTLE_S
-    tare_settle_s: float | None = None  # hold the start pose this long (s) before the tare; None: as tare_load says
+    tare_load: bool = False  # the estimator's load tare at the tool (LoopConfig.tare_load_body)
+    tare_settle_s: float | None = None  # hold the start pose this long (s) before the tare; None: LoopConfig's
     task: PegInHoleConfig = field(default_factory=PegInHoleConfig)
 
 
@@ -128,12 +124,11 @@ class PegInHoleEnv(gym.Env):
                                     "payload_kg": self.task.payload_kg, "tare_load_kg": self.loop.estimator.load_kg,
                                     "success": False}
 
-    def _settle_ticks(self) -> int:
-        """The loop's hold before the tare (host ticks): ``tare_settle_s`` if given, else LOAD_SETTLE_S for a load
-        tare and LoopConfig's default for the joint tare."""
-        if self.cfg.tare_settle_s is not None:
-            return max(1, round(self.cfg.tare_settle_s * LoopConfig.host_hz))
-        return round(LOAD_SETTLE_S * LoopConfig.host_hz) if self.cfg.tare_load else LoopConfig.settle_ticks
+    def _settle_ticks(self) -> int | None:
+        """The loop's hold before the tare (host ticks) for ``tare_settle_s``; None: LoopConfig's default."""
+        if self.cfg.tare_settle_s is None:
+            return None
+        return max(1, round(self.cfg.tare_settle_s * LoopConfig.host_hz))
 
     def step(self, action):
         if self.loop is None:
