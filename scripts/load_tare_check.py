@@ -7,8 +7,9 @@ episodes for every variant): hold the start pose 1 s, then move through free air
 sideways and 0..10 cm up over 1.4 s and hold it to 3 s. The error is the estimate's force minus the plant's true
 contact force (none: free air), N, at the end of the first hold and at the end. Variants: the joint tare after the
 loop's 2-tick hold (the paper's, every protocol before --tare-load), the joint tare after a 1 s hold, the load tare
-after 2 ticks, the load tare after 1 s (``--tare-load``). Medians over the episodes, and the identified mass over the
-true one for payloads above 100 g.
+after 2 ticks, the load tare after 1 s (``--tare-load``), and the same with the identified load fed forward by the
+inner loop (``EnvConfig.load_feedforward``). Medians over the episodes, the identified mass over the true one for
+payloads above 100 g, and how far the true TCP is off its target (mm: the sag under the load).
 """
 
 from __future__ import annotations
@@ -20,28 +21,32 @@ import numpy as np
 
 from filic.errors import FilicError
 
-VARIANTS = (("joint tare, 2 ticks (the paper's)", False, None), ("joint tare, 1 s", False, 1.0),
-            ("load tare, 2 ticks", True, 0.008), ("load tare, 1 s (--tare-load)", True, None))
+VARIANTS = (("joint tare, 2 ticks (the paper's)", False, None, False), ("joint tare, 1 s", False, 1.0, False),
+            ("load tare, 2 ticks", True, 0.008, False), ("load tare, 1 s (--tare-load)", True, None, False),
+            ("load tare, 1 s, the load fed forward", True, None, True))
 
 
-def run_variant(tare_load: bool, settle_s: float | None, payload_kg: float, episodes: int, profile: str) -> np.ndarray:
-    """Rows (payload kg, identified kg, hold error N, moved error N), one per episode."""
+def run_variant(tare_load: bool, settle_s: float | None, load_feedforward: bool, payload_kg: float, episodes: int,
+                profile: str) -> np.ndarray:
+    """Rows (payload kg, identified kg, hold error N, moved error N, sag at the hold mm, miss at the end mm), one
+    per episode."""
     from filic.sim.env import EnvConfig, PegInHoleEnv
     from filic.sim.tasks.peg_in_hole import PegInHoleConfig
 
     env = PegInHoleEnv(EnvConfig(profile=profile, render=False, tare_load=tare_load, tare_settle_s=settle_s,
-                                 task=PegInHoleConfig(payload_kg=payload_kg)))
+                                 load_feedforward=load_feedforward, task=PegInHoleConfig(payload_kg=payload_kg)))
     rows = []
     for seed in range(episodes):
         obs, info = env.reset(seed=seed)
         start = obs["observation.state"][:3].astype(float).copy()
         offset = np.random.default_rng(1000 + seed).uniform([-0.08, -0.08, 0.0], [0.08, 0.08, 0.10])
-        errors = []
+        errors, misses = [], []
         for k in range(100):  # 25 Hz: 1 s hold, 1.4 s move, 0.6 s hold
             target = start + offset * float(np.clip((k - 24) / 35, 0.0, 1.0))
-            obs, *_ = env.step(target)
+            obs, *_, step = env.step(target)
             errors.append(float(np.linalg.norm(obs["observation.wrench"][:3] - obs["observation.wrench_true"][:3])))
-        rows.append((info["payload_kg"], info["tare_load_kg"], errors[24], errors[-1]))
+            misses.append(1000 * float(np.linalg.norm(step["tcp_true"] - target)))
+        rows.append((info["payload_kg"], info["tare_load_kg"], errors[24], errors[-1], misses[24], misses[-1]))
     env.close()
     return np.array(rows)
 
@@ -57,13 +62,15 @@ def main(argv: list[str]) -> int:
             raise FilicError("--payload-g must be in (0, 1000] g and --episodes at least 1")
         print(f"payload 0..{args.payload_g:g} g, {args.episodes} episodes, profile {args.profile}; force error "
               "|F_est - F_true| (N), medians\n")
-        print("| tare | at the start pose, 1 s | after the move, 3 s | identified / true mass (> 100 g) |")
-        print("|---|---|---|---|")
-        for name, load, settle in VARIANTS:
-            r = run_variant(load, settle, args.payload_g / 1000, args.episodes, args.profile)
+        print("| tare | at the start pose, 1 s | after the move, 3 s | identified / true mass (> 100 g) | "
+              "TCP off its target at 1 s / at 3 s (mm) |")
+        print("|---|---|---|---|---|")
+        for name, load, settle, feed in VARIANTS:
+            r = run_variant(load, settle, feed, args.payload_g / 1000, args.episodes, args.profile)
             heavy = r[:, 0] > 0.1
             ratio = f"{np.median(r[heavy, 1] / r[heavy, 0]):.3f}" if load and heavy.any() else "-"
-            print(f"| {name} | {np.median(r[:, 2]):.2f} | {np.median(r[:, 3]):.2f} | {ratio} |", flush=True)
+            print(f"| {name} | {np.median(r[:, 2]):.2f} | {np.median(r[:, 3]):.2f} | {ratio} | "
+                  f"{np.median(r[:, 4]):.2f} / {np.median(r[:, 5]):.2f} |", flush=True)
     except FilicError as e:
         print(f"load_tare_check: {e}", file=sys.stderr)
         return 2

@@ -97,3 +97,21 @@ def test_the_load_tare_follows_the_payload_where_the_joint_tare_does_not() -> No
     assert LoopConfig(tare_load_body="tool", settle_ticks=5).settle() == 5
     with pytest.raises(FilicError, match="settle_ticks >= 1"):
         LoopConfig(settle_ticks=0).validate()
+
+
+def test_the_load_fed_forward_holds_the_arm_up() -> None:
+    """``load_feedforward``: after the load tare the inner loop also holds the identified load, so the TCP no
+    longer sags under it (0.8 kg draw: several mm without, under 1.5 mm with); it needs the load tare."""
+    task = PegInHoleConfig(payload_kg=0.8)
+    sag = []
+    for feed in (False, True):
+        env = PegInHoleEnv(EnvConfig(render=False, tare_load=True, load_feedforward=feed, task=task))
+        obs, info = env.reset(seed=4)
+        target = np.array(task.start_tcp_m)
+        for _ in range(25):
+            obs, *_, step = env.step(target)
+        sag.append(1000 * np.linalg.norm(step["tcp_true"] - target))
+        env.close()
+    assert info["payload_kg"] > 0.6 and sag[0] > 3.0 and sag[1] < 1.5
+    with pytest.raises(FilicError, match="needs a load tare"):
+        LoopConfig(load_feedforward=True).validate()

@@ -87,6 +87,9 @@ class LoopConfig:
     # the tare identifies a point load at this body's centre of mass and follows it through the pose (a gripper's
     # unknown object; filic.estimation.estimators, track_load); None: the paper's fixed joint-space tare
     tare_load_body: str | None = None
+    # after a load tare, the feed-forward also holds the identified load (its gravity torque at the present pose):
+    # the arm does not sag under it (beyond the paper; needs tare_load_body)
+    load_feedforward: bool = False
     clock: ClockMode = "auto"  # sim for a Steppable robot, wall otherwise
     spin_s: float = 2e-4  # wall clock: busy-wait this long before each deadline
     ground_truth: bool = True  # query the robot's true_wrench() (simulation) for each observation
@@ -131,6 +134,8 @@ class LoopConfig:
             raise FilicError(f"friction_compensation must be in 0..1, got {self.friction_compensation}")
         if self.friction_compensation > 0 and self.calibration is None:
             raise FilicError("friction compensation needs an estimator calibration (its identified friction model)")
+        if self.load_feedforward and self.tare_load_body is None:
+            raise FilicError("the load feed-forward needs a load tare (tare_load_body) to identify the load")
         if self.estimator_stiction and self.calibration is None:
             raise FilicError("the estimator's stiction band needs an estimator calibration (its friction model)")
         self.ik.validate()
@@ -488,6 +493,8 @@ class ControlLoop:
         safety.flag("estimator_fault", False, t)
         self.wrench = wrench
         tau_hat = self.feedforward.compute_synced() if self.cfg.coriolis else self.feedforward.compute(q, v)
+        if self.cfg.load_feedforward:  # the twin is synced to q either way
+            tau_hat = tau_hat + self.estimator.load_torque()
         hold_q: np.ndarray | None = None
         if safety.check_force(wrench, t):
             if self.hold_reason != "force_limit":

@@ -153,6 +153,13 @@ class WrenchEstimator:
         a = np.dot(self._up, self._load_jac, out=self._load_torque)
         return a if self._direct else a[self.twin.vadr]
 
+    def load_torque(self) -> np.ndarray:
+        """The identified load's gravity torque (Nm, joint order) at the twin's present (synced) pose: load_kg a(q);
+        zeros without a load tare. What the inner loop adds to its feed-forward to hold the load."""
+        if self.load_kg == 0.0:
+            return np.zeros(self.n)
+        return self._load_torque_per_kg() * self.load_kg
+
     def tare(self, states: list[JointState]) -> np.ndarray:
         """Zero the estimator on readings taken with nothing touching the tool; returns the joint bias (Nm).
 

@@ -49,6 +49,7 @@ class EnvConfig:
     compliance_decoupling: bool = False  # the inner loop's decoupled joint stiffness (LoopConfig)
     tare_load: bool = False  # the estimator's load tare at the tool (LoopConfig.tare_load_body)
     tare_settle_s: float | None = None  # hold the start pose this long (s) before the tare; None: LoopConfig's
+    load_feedforward: bool = False  # the inner loop also holds the identified load (LoopConfig; needs tare_load)
     task: PegInHoleConfig = field(default_factory=PegInHoleConfig)
 
 
@@ -117,7 +118,8 @@ class PegInHoleEnv(gym.Env):
                                            estimator_stiction=self.cfg.estimator_stiction,
                                            compliance_decoupling=self.cfg.compliance_decoupling,
                                            tare_load_body="tool" if self.cfg.tare_load else None,
-                                           settle_ticks=self._settle_ticks()))
+                                           settle_ticks=self._settle_ticks(),
+                                           load_feedforward=self.cfg.load_feedforward))
         obs = self.loop.start()
         self.steps = 0
         return self._observe(obs), {"hole_xy": hole, "block_top_m": self.task.block_top,
