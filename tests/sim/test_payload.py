@@ -106,10 +106,10 @@ def test_the_load_fed_forward_holds_the_arm_up() -> None:
     sag = []
     for feed in (False, True):
         env = PegInHoleEnv(EnvConfig(render=False, tare_load=True, load_feedforward=feed, task=task))
-        obs, info = env.reset(seed=4)
+        _, info = env.reset(seed=4)
         target = np.array(task.start_tcp_m)
         for _ in range(25):
-            obs, *_, step = env.step(target)
+            *_, step = env.step(target)
         sag.append(1000 * np.linalg.norm(step["tcp_true"] - target))
         env.close()
     assert info["payload_kg"] > 0.6 and sag[0] > 3.0 and sag[1] < 1.5
