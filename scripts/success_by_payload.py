@@ -22,6 +22,7 @@ import numpy as np
 
 from filic.data.collection import collection_path, load_collection, recorded_payload, recorded_task
 from filic.errors import FilicError
+from filic.eval.table2 import payload_ranges
 
 
 def seed_payloads(seeds: set[int], record: dict[str, Any]) -> dict[int, float]:
@@ -54,7 +55,7 @@ def main(argv: list[str]) -> int:
         found = sorted((args.out / args.folder).glob("*/metrics.json"))
         if not found:
             raise FilicError(f"no evaluations in {args.out / args.folder}")
-        edges = np.linspace(0.0, top, args.bins + 1)
+        edges, _ = payload_ranges([], top, args.bins)
         ranges = " / ".join(f"{1000 * a:.0f}-{1000 * b:.0f}" for a, b in itertools.pairwise(edges))
         print(f"successes per payload range ({ranges} g)")
         evaluations = {path.parent.name: json.loads(path.read_text())["per_trial"] for path in found}
@@ -64,7 +65,7 @@ def main(argv: list[str]) -> int:
         for name, trials in evaluations.items():
             load = np.array([t["payload_kg"] if "payload_kg" in t else drawn[int(t["seed"])] for t in trials])
             ok = np.array([bool(t["success"]) for t in trials])
-            which = np.minimum(np.searchsorted(edges, load, side="right") - 1, args.bins - 1)
+            _, which = payload_ranges(load, top, args.bins)
             cells = " / ".join(f"{ok[which == k].sum()}/{(which == k).sum()}" for k in range(args.bins))
             fail = f"{1000 * load[~ok].mean():.0f}" if (~ok).any() else "-"
             done = f"{1000 * load[ok].mean():.0f}" if ok.any() else "-"

@@ -20,6 +20,7 @@ import numpy as np
 from filic.data.collection import collection_path, load_collection, recorded_payload
 from filic.data.lerobot import LeRobotDataset
 from filic.errors import FilicError
+from filic.eval.table2 import payload_ranges
 
 
 def main(argv: list[str]) -> int:
@@ -44,9 +45,7 @@ def main(argv: list[str]) -> int:
             rows.append((float(ds.episode_meta(i)["payload_kg"]), np.median(err[free, 0]), np.median(err[free, 2]),
                          contact))
         r = np.array(rows)
-        edges = np.linspace(0.0, top, args.bins + 1)
-        # each episode in one range: [a, b), the last one closed (as scripts/success_by_payload.py splits trials)
-        which = np.minimum(np.searchsorted(edges, r[:, 0], side="right") - 1, args.bins - 1)
+        edges, which = payload_ranges(r[:, 0], top, args.bins)  # each episode in one range, as the trials are
         for i, (a, b) in enumerate(itertools.pairwise(edges)):
             k = which == i
             if not k.any():

@@ -274,6 +274,15 @@ def pool_evaluations(evals: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def payload_ranges(loads_kg: Any, top_kg: float, bins: int = PAYLOAD_BINS) -> tuple[Any, Any]:
+    """``bins`` equal ranges of the tool's payload 0..``top_kg`` (kg): their edges (bins + 1,) and each load's range
+    index, [a, b) and the last closed, so that a load on an edge counts once and ``top_kg`` itself in the last."""
+    import numpy as np
+
+    edges = np.linspace(0.0, top_kg, bins + 1)
+    return edges, np.minimum(np.searchsorted(edges, np.asarray(loads_kg, dtype=float), side="right") - 1, bins - 1)
+
+
 def successes_by_payload(evals: dict[str, list[dict[str, Any]]], top_kg: float,
                          bins: int = PAYLOAD_BINS) -> dict[str, Any] | None:
     """Per variant, its successes and trials (pooled over the seeds) in ``bins`` equal ranges of the tool's payload
@@ -283,15 +292,14 @@ def successes_by_payload(evals: dict[str, list[dict[str, Any]]], top_kg: float,
         return None
     import numpy as np
 
-    edges = np.linspace(0.0, top_kg, bins + 1)
+    edges, _ = payload_ranges([], top_kg, bins)
     results: dict[str, list[dict[str, int]]] = {}
     for v, ev in evals.items():
         trials = [t for e in ev for t in e["per_trial"]]
         if any("payload_kg" not in t for t in trials):
             return None
-        load = np.array([float(t["payload_kg"]) for t in trials])
         ok = np.array([bool(t["success"]) for t in trials])
-        which = np.minimum(np.searchsorted(edges, load, side="right") - 1, bins - 1)
+        _, which = payload_ranges([t["payload_kg"] for t in trials], top_kg, bins)
         results[v] = [{"successes": int(ok[which == k].sum()), "trials": int((which == k).sum())}
                       for k in range(bins)]
     return {"edges_kg": edges.tolist(), "results": results}
