@@ -493,8 +493,8 @@ class ControlLoop:
         safety.flag("estimator_fault", False, t)
         self.wrench = wrench
         tau_hat = self.feedforward.compute_synced() if self.cfg.coriolis else self.feedforward.compute(q, v)
-        if self.cfg.load_feedforward:  # the twin is synced to q either way
-            tau_hat = tau_hat + self.estimator.load_torque()
+        if self.cfg.load_feedforward:  # the estimate above computed it at this reading's pose
+            tau_hat = tau_hat + self.estimator.load_torque_nm
         hold_q: np.ndarray | None = None
         if safety.check_force(wrench, t):
             if self.hold_reason != "force_limit":

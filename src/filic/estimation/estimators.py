@@ -78,6 +78,9 @@ class WrenchEstimator:
         self._load_body = -1  # twin body id of the load (track_load), -1: a joint-space tare only
         self._load_jac = np.zeros((3, m.nv))
         self._load_torque = np.zeros(m.nv)
+        # the identified load's gravity torque at the last estimate's pose (Nm, joint order; zeros without a load):
+        # what the inner loop adds to its feed-forward to hold the load (LoopConfig.load_feedforward)
+        self.load_torque_nm = np.zeros(self.n)
         self._up = -m.opt.gravity.copy()  # m/s^2, world: what holds a mass up against gravity
 
     def reset(self) -> None:
@@ -101,7 +104,8 @@ class WrenchEstimator:
         if self.friction is not None:
             residual = residual - self.friction.torque(v)
         if self.load_kg != 0.0:
-            residual = residual - self._load_torque_per_kg() * self.load_kg
+            self.load_torque_nm = self._load_torque_per_kg() * self.load_kg
+            residual = residual - self.load_torque_nm
         residual = residual - self.bias
         if self.stiction and self.friction is not None and not self._taring:
             band = self.friction.static_band(v)
@@ -153,13 +157,6 @@ class WrenchEstimator:
         a = np.dot(self._up, self._load_jac, out=self._load_torque)
         return a if self._direct else a[self.twin.vadr]
 
-    def load_torque(self) -> np.ndarray:
-        """The identified load's gravity torque (Nm, joint order) at the twin's present (synced) pose: load_kg a(q);
-        zeros without a load tare. What the inner loop adds to its feed-forward to hold the load."""
-        if self.load_kg == 0.0:
-            return np.zeros(self.n)
-        return self._load_torque_per_kg() * self.load_kg
-
     def tare(self, states: list[JointState]) -> np.ndarray:
         """Zero the estimator on readings taken with nothing touching the tool; returns the joint bias (Nm).
 
@@ -170,6 +167,7 @@ class WrenchEstimator:
             raise FilicError("tare needs at least one reading")
         self.bias = np.zeros(self.n)
         self.load_kg = 0.0
+        self.load_torque_nm = np.zeros(self.n)
         self.reset()
         residuals, per_kg = [], []
         self._taring = True  # the bias is the whole residual at rest, before any stiction band
