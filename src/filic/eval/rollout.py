@@ -163,7 +163,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
                                estimator=job.estimator, friction_compensation=job.friction_compensation,
                                action_steps=job.action_steps, latent=job.latent, clock_limit_s=job.clock_limit_s,
                                device=job.device)
-    obs, _ = env.reset(seed=job.seed)
+    obs, start = env.reset(seed=job.seed)
     policy.reset(seed=job.seed)
     strip: list[np.ndarray] = []
     info: dict[str, Any] = {"success": False}
@@ -203,7 +203,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         "start_tcp_m": [float(x) for x in env.cfg.task.start_tcp_m],
         "block_top_m": float(env.task.block_top),
         "payload_kg": float(env.task.payload_kg),
-        "tare_load_kg": float(env.loop.estimator.load_kg) if env.loop is not None else 0.0,
+        "tare_load_kg": float(start["tare_load_kg"]),
         "search_ticks": search.active_ticks if search is not None else 0,
         "strip": None if success else strip,
         "trace": trace if job.trace else None,

@@ -140,7 +140,7 @@ def play_expert_episode(env: Any, obs: dict[str, Any], seed: int, corrective: bo
 def run_expert_attempt(job: CollectJob) -> dict[str, Any]:
     """Run one expert episode; returns its frames and outcome."""
     env = _worker_env(job)
-    obs, info = env.reset(seed=job.seed)
+    obs, start = env.reset(seed=job.seed)
     frames: list[dict[str, Any]] = []
     success, info, expert = play_expert_episode(env, obs, job.seed, job.corrective, job.command_noise_m,
                                                 lambda o, a: frames.append(recorded_frame(o, a)), job.expert_search,
@@ -154,7 +154,7 @@ def run_expert_attempt(job: CollectJob) -> dict[str, Any]:
         "hole_xy": [float(x) for x in info["hole_xy"]],
         "block_top_m": float(env.task.block_top),
         "payload_kg": float(env.task.payload_kg),
-        "tare_load_kg": float(env.loop.estimator.load_kg),
+        "tare_load_kg": float(start["tare_load_kg"]),
     }
 
 
