@@ -20,7 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from filic.data.collection import collection_path, load_collection, recorded_payload, recorded_task
+from filic.data.collection import collection_path, load_collection
+from filic.data.protocol import LoopProtocol
 from filic.errors import FilicError
 from filic.eval.table2 import payload_ranges
 
@@ -31,7 +32,7 @@ def seed_payloads(seeds: set[int], record: dict[str, Any]) -> dict[int, float]:
         return {}
     from filic.sim.env import EnvConfig, PegInHoleEnv
 
-    env = PegInHoleEnv(EnvConfig(render=False, task=recorded_task(record)))
+    env = PegInHoleEnv(EnvConfig(render=False, task=LoopProtocol.of(record).task()))
     drawn = {seed: float(env.reset(seed=seed)[1]["payload_kg"]) for seed in sorted(seeds)}
     env.close()
     return drawn
@@ -47,7 +48,7 @@ def main(argv: list[str]) -> int:
         if not collection_path(args.out / "dataset").exists():
             raise FilicError(f"{args.out / 'dataset'} holds no FILIC recording (is {args.out} a table2 OUT?)")
         record = load_collection(args.out / "dataset")
-        top = recorded_payload(record)
+        top = LoopProtocol.of(record).payload_kg
         if top <= 0:
             raise FilicError(f"{args.out / 'dataset'} was recorded without a payload (--payload-g)")
         if args.bins < 1:

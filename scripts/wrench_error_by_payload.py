@@ -17,8 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from filic.data.collection import collection_path, load_collection, recorded_payload
+from filic.data.collection import collection_path, load_collection
 from filic.data.lerobot import LeRobotDataset
+from filic.data.protocol import LoopProtocol
 from filic.errors import FilicError
 from filic.eval.table2 import payload_ranges
 
@@ -31,7 +32,7 @@ def main(argv: list[str]) -> int:
     try:
         if not collection_path(args.dataset).exists():
             raise FilicError(f"{args.dataset} holds no FILIC recording")
-        top = recorded_payload(load_collection(args.dataset))
+        top = LoopProtocol.of(load_collection(args.dataset)).payload_kg
         if top <= 0 or args.bins < 1:
             raise FilicError(f"{args.dataset} was recorded without --payload-g (or --bins < 1)")
         ds = LeRobotDataset.open(args.dataset)

@@ -62,8 +62,26 @@ def test_estimators_experiment_runs_and_the_observer_removes_the_dart_phantom(tm
     assert touch["episodes_with_touch"] == 1 and abs(touch["lead_median_s"]) < 0.1
 
 
+def test_on_the_ideal_plant_without_dart_the_paper_estimate_is_right_in_contact_too(tmp_path: Path) -> None:
+    """--profile ideal: the plant is the twin. Without DART what the quasi-static estimate gets wrong in contact is
+    then small (docs/experiments.md: 0.23 N over 60 episodes, 1.7 N on the default plant); with DART it is not (the
+    arm's inertia, 4.7 N), whatever the plant."""
+    figures = {}
+    for noise in ("0", "1.5"):
+        out = tmp_path / noise
+        assert cli_main(["experiment", "estimators", "--out", str(out), "--episodes", "2", "--workers", "1",
+                         "--profile", "ideal", "--command-noise-mm", noise]) == 0
+        m = json.loads((out / "metrics.json").read_text())
+        assert m["profile"] == "ideal" and m["contact_ticks"] > 0
+        figures[noise] = m["variants"]["inverse_dynamics+cal"]["contact_error_median_n"]
+    assert figures["0"] < 0.6 and figures["1.5"] > 4 * figures["0"]
+
+
 def test_estimators_experiment_rejects_bad_arguments(capsys: pytest.CaptureFixture[str]) -> None:
     assert cli_main(["experiment", "estimators", "--out", "/tmp/x", "--episodes", "0"]) == 2
     assert "--episodes and --workers must be at least 1" in capsys.readouterr().err
     assert cli_main(["experiment", "estimators", "--out", "/tmp/x", "--command-noise-mm", "20"]) == 2
     assert "--command-noise-mm must be between 0 and 10 mm" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # argparse's one line and usage
+        cli_main(["experiment", "estimators", "--out", "/tmp/x", "--profile", "nope"])
+    assert "invalid choice: 'nope'" in capsys.readouterr().err

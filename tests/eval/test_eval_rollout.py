@@ -157,11 +157,13 @@ def test_eval_runs_the_inner_loop_as_the_demonstrations_were_recorded(tiny_run, 
     step = tmp_path / "fc"
     shutil.copytree(ckpt.resolve(tiny_run), step)
     config = json.loads((step / ckpt.CONFIG_FILE).read_text())
-    config["extra"].update(friction_compensation=0.8, estimator="momentum_observer")
+    config["extra"].update(friction_compensation=0.8, estimator="momentum_observer", tare_load=True,
+                           load_feedforward=True, tare_settle_s=0.3)
     (step / ckpt.CONFIG_FILE).write_text(json.dumps(config))
     _, env = rollout.worker_setup(str(step), "default", "torch", False)
     env.reset(seed=0)
     assert env.cfg.friction_compensation == 0.8 and env.loop.friction_ff is not None
+    assert env.cfg.tare_load and env.cfg.load_feedforward and env.cfg.tare_settle_s == 0.3
     assert env.loop.estimator.method == "momentum_observer"
     assert env.cfg.estimator == "momentum_observer"
     _, env = rollout.worker_setup(str(step), "default", "torch", False, friction_compensation=0.0)
@@ -173,6 +175,7 @@ def test_eval_runs_the_inner_loop_as_the_demonstrations_were_recorded(tiny_run, 
                  "--backend", "torch"]) == 0
     done = json.loads((out / "metrics.json").read_text())
     assert done["friction_compensation"] == 0.8 and done["estimator"] == "momentum_observer"
+    assert done["load_feedforward"] is True and done["tare_settle_s"] == 0.3
     assert main(["eval", "--checkpoint", str(step), "--trials", "1", "--out", str(tmp_path / "id"), "--workers", "1",
                  "--backend", "torch", "--estimator", "inverse_dynamics"]) == 0
     assert json.loads((tmp_path / "id" / "metrics.json").read_text())["estimator"] == "inverse_dynamics"
@@ -193,7 +196,7 @@ def test_dagger_refuses_a_policy_trained_on_another_estimate(tiny_run, tmp_path,
     (step / ckpt.CONFIG_FILE).write_text(json.dumps(config))
     assert main(["dagger", "--checkpoint", str(step), "--demos", str(tiny_run.parent / "ds"), "--out",
                  str(tmp_path / "d"), "--episodes", "1", "--workers", "1", "--backend", "torch"]) == 2
-    assert "trained on the momentum_observer estimate" in capsys.readouterr().err
+    assert "made with --estimator momentum_observer, not inverse_dynamics" in capsys.readouterr().err
     # nor one trained on the frames of another wrist camera
     config["extra"].update(estimator="inverse_dynamics", wrist_fovy_deg=config["extra"]["wrist_fovy_deg"] + 10)
     (step / ckpt.CONFIG_FILE).write_text(json.dumps(config))

@@ -82,7 +82,8 @@ def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
     argv = ["experiment", "table2", "--out", str(out), "--demos", "3", "--trials", "1", "--steps", "2",
             "--workers", "1", "--no-ensemble-eval", "--dagger-episodes", "1", "--image-size", "32x48",
             "--action-steps", "3", "--train-jobs", "1", "--train-threads", "1", "--block-height-mm", "2",
-            "--payload-g", "200", "--tare-load", "--expert-search", "spiral", "--decouple-compliance",
+            "--payload-g", "200", "--tare-load", "--load-feedforward", "--expert-search", "spiral",
+            "--decouple-compliance",
             "--set", "episode_time=true",
             "--set", "motion_ticks=2"]
     assert cli_main(argv) == 0
@@ -103,6 +104,7 @@ def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
     assert "inner loop with compliance decoupling" in (out / "report.md").read_text()
     assert "the tool loaded with 0..200 g per episode" in (out / "report.md").read_text()
     assert "the estimator's tare identifies a load at the tool" in (out / "report.md").read_text()
+    assert "the inner loop also holds the identified load" in (out / "report.md").read_text()
     by_payload = m["by_payload"]  # each trial in one payload range, from its own recorded payload
     assert by_payload["edges_kg"] == pytest.approx([0.0, 0.2 / 3, 0.4 / 3, 0.2])
     for v in ("pos", "pos_jt", "pos_ef"):
@@ -113,10 +115,12 @@ def test_table2_with_a_dagger_round_reports_both_tables(tmp_path: Path) -> None:
     for name in ("pos", "pos_ef_dagger"):
         extra = ckpt.load_config(ckpt.resolve(out / "runs" / name)).extra
         assert extra["block_height_m"] == 0.002 and extra["payload_kg"] == 0.2 and extra["tare_load"] is True
+        assert extra["load_feedforward"] is True
         trials = json.loads((out / "eval" / name / "metrics.json").read_text())
         assert trials["compliance_decoupling"] is True  # the recording's inner loop, in the trials too
         assert trials["payload_kg"] == 0.2 and 0.0 < trials["per_trial"][0]["payload_kg"] <= 0.2
         assert trials["tare_load"] is True and trials["per_trial"][0]["tare_load_kg"] != 0.0  # the trial's own tare
+        assert trials["load_feedforward"] is True
         top = trials["per_trial"][0]["block_top_m"]
         assert top != BLOCK_TOP_M and abs(top - BLOCK_TOP_M) <= 0.002
     for name in ("pos", "pos_ef_dagger"):  # the trials, before and after DAgger, execute 3 targets per pass
@@ -220,8 +224,8 @@ def test_table2_records_with_the_protocol_asked_for(tmp_path: Path, monkeypatch:
     calls: list[list[str]] = []
     monkeypatch.setattr(collect, "main", lambda argv: calls.append(argv) or 0)
     table2.ensure_dataset(tmp_path / "a", 3, 0, 1, "32x48")
-    table2.ensure_dataset(tmp_path / "b", 3, 0, 1, "32x48", command_noise_mm=0.7, friction_compensation=0.5,
-                          estimator="momentum_observer")
+    table2.ensure_dataset(tmp_path / "b", 3, 0, 1, "32x48", command_noise_mm=0.7,
+                          loop={"friction_compensation": 0.5, "estimator": "momentum_observer"})
 
     def flag(argv: list[str], name: str) -> float:
         return float(argv[argv.index(name) + 1])
@@ -230,6 +234,11 @@ def test_table2_records_with_the_protocol_asked_for(tmp_path: Path, monkeypatch:
     assert flag(calls[0], "--friction-compensation") == table2.DEFAULT_FRICTION_COMPENSATION
     assert (flag(calls[1], "--command-noise-mm"), flag(calls[1], "--friction-compensation")) == (0.7, 0.5)
     assert [argv[argv.index("--estimator") + 1] for argv in calls] == [table2.DEFAULT_ESTIMATOR, "momentum_observer"]
+    assert "--tare-settle-s" not in calls[0] and "--load-feedforward" not in calls[0]
+    table2.ensure_dataset(tmp_path / "c", 3, 0, 1, "32x48",
+                          loop={"tare_load": True, "load_feedforward": True, "tare_settle_s": 0.5, "payload_kg": 0.4})
+    assert {"--tare-load", "--load-feedforward"} <= set(calls[2]) and flag(calls[2], "--tare-settle-s") == 0.5
+    assert flag(calls[2], "--payload-g") == 400
 
 
 def test_table2_resumes_a_recording_with_its_expert_settings(tmp_path: Path,

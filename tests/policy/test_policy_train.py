@@ -253,13 +253,15 @@ def test_training_keeps_the_recordings_simulation_settings(tmp_path: Path) -> No
                                                  "friction_compensation": 0.8,
                                                  "estimator": "momentum_observer", "block_height_m": 0.003,
                                                  "compliance_decoupling": True, "payload_kg": 0.2,
-                                                 "tare_load": True}))
+                                                 "tare_load": True, "load_feedforward": True,
+                                                 "tare_settle_s": 0.5}))
     for ds, run in ((root, tmp_path / "run"), (plain, tmp_path / "run_plain")):
         assert _train(ds, run, "--steps", "2", "--val-every", "2", "--log-every", "1") == 0
     extra = ckpt.load_config(ckpt.resolve(tmp_path / "run")).extra
     assert extra["camera_supersample"] == 2 and extra["friction_compensation"] == 0.8
     assert extra["estimator"] == "momentum_observer" and extra["block_height_m"] == 0.003
     assert extra["compliance_decoupling"] is True and extra["payload_kg"] == 0.2 and extra["tare_load"] is True
+    assert extra["load_feedforward"] is True and extra["tare_settle_s"] == 0.5
     extra = ckpt.load_config(ckpt.resolve(tmp_path / "run_plain")).extra
     assert not {"camera_supersample", "friction_compensation", "estimator", "block_height_m",
-                "compliance_decoupling", "payload_kg", "tare_load"} & set(extra)
+                "compliance_decoupling", "payload_kg", "tare_load", "load_feedforward", "tare_settle_s"} & set(extra)

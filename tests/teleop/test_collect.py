@@ -99,13 +99,14 @@ def test_friction_compensation_is_recorded_and_kept_on_resume(tmp_path, capsys):
 
 def test_block_height_perturbation_is_recorded_per_episode_and_kept_on_resume(tmp_path, capsys):
     """--block-height-mm: each episode's block top is recorded, within +- the setting; a resume must pass the same."""
-    from filic.data.collection import load_collection, recorded_block_height
+    from filic.data.collection import load_collection
+    from filic.data.protocol import LoopProtocol
     from filic.sim.tasks.peg_in_hole import BLOCK_TOP_M
 
     root = tmp_path / "bh"
     args = ["collect", "--episodes", "3", "--workers", "1", "--image-size", "32x48", "--out", str(root)]
     assert main([*args, "--block-height-mm", "3"]) == 0
-    assert recorded_block_height(load_collection(root)) == 0.003
+    assert LoopProtocol.of(load_collection(root)).block_height_m == 0.003
     ds = LeRobotDataset.open(root)
     tops = [ds.episode_meta(e)["block_top_m"] for e in range(ds.num_episodes)]
     assert len(set(tops)) == 3 and all(abs(t - BLOCK_TOP_M) <= 0.003 for t in tops)
@@ -120,12 +121,13 @@ def test_block_height_perturbation_is_recorded_per_episode_and_kept_on_resume(tm
 
 def test_the_payload_is_recorded_per_episode_and_kept_on_resume(tmp_path, capsys):
     """--payload-g: each episode's extra tool mass is recorded, within 0..the setting; a resume must pass the same."""
-    from filic.data.collection import load_collection, recorded_payload
+    from filic.data.collection import load_collection
+    from filic.data.protocol import LoopProtocol
 
     root = tmp_path / "pl"
     args = ["collect", "--episodes", "2", "--workers", "1", "--image-size", "32x48", "--out", str(root)]
     assert main([*args, "--payload-g", "300"]) == 0
-    assert recorded_payload(load_collection(root)) == 0.3
+    assert LoopProtocol.of(load_collection(root)).payload_kg == 0.3
     ds = LeRobotDataset.open(root)
     loads = [ds.episode_meta(e)["payload_kg"] for e in range(ds.num_episodes)]
     assert len(set(loads)) == 2 and all(0.0 <= m <= 0.3 for m in loads)
@@ -141,13 +143,14 @@ def test_the_payload_is_recorded_per_episode_and_kept_on_resume(tmp_path, capsys
 def test_the_load_tare_is_recorded_with_each_episodes_identified_load_and_kept_on_resume(tmp_path, capsys):
     """--tare-load: kept in the record, each episode's identified load (kg) in its metadata near its payload; a
     resume without it is refused, as teleop with it."""
-    from filic.data.collection import load_collection, recorded_tare_load
+    from filic.data.collection import load_collection
+    from filic.data.protocol import LoopProtocol
 
     root = tmp_path / "tl"
     args = ["collect", "--episodes", "2", "--workers", "1", "--image-size", "32x48", "--out", str(root),
             "--payload-g", "600"]
     assert main([*args, "--tare-load"]) == 0
-    assert recorded_tare_load(load_collection(root)) is True
+    assert LoopProtocol.of(load_collection(root)).tare_load is True
     ds = LeRobotDataset.open(root)
     for e in range(ds.num_episodes):
         meta = ds.episode_meta(e)
@@ -156,6 +159,33 @@ def test_the_load_tare_is_recorded_with_each_episodes_identified_load_and_kept_o
     assert main([*args[:2], "3", *args[3:]]) == 2  # resumed with the joint tare: refused
     assert "recorded with --tare-load" in capsys.readouterr().err
     assert main(["collect", "--out", str(tmp_path / "y"), "--teleop", "keyboard", "--tare-load"]) == 2
+    assert "for the scripted expert only" in capsys.readouterr().err
+
+
+def test_the_load_feed_forward_and_the_hold_before_the_tare_are_recorded_and_kept_on_resume(tmp_path, capsys):
+    """--load-feedforward (with --tare-load) and --tare-settle-s: kept in the record, which the next stages read
+    (LoopProtocol); a resume without them is refused; out of range or without the load tare: one line."""
+    from filic.data.collection import load_collection
+    from filic.data.protocol import LoopProtocol
+    from filic.sim.env import EnvConfig
+
+    root = tmp_path / "ff"
+    args = ["collect", "--episodes", "1", "--workers", "1", "--image-size", "32x48", "--out", str(root),
+            "--payload-g", "600", "--tare-load"]
+    assert main([*args, "--load-feedforward", "--tare-settle-s", "0.5"]) == 0
+    loop = LoopProtocol.of(load_collection(root))
+    assert (loop.tare_load, loop.load_feedforward, loop.tare_settle_s) == (True, True, 0.5)
+    assert EnvConfig(**loop.env_settings()).tare_settle_s == 0.5
+    capsys.readouterr()
+    assert main([*args[:2], "2", *args[3:], "--tare-settle-s", "0.5"]) == 2  # resumed without the feed-forward
+    assert "recorded with --load-feedforward" in capsys.readouterr().err
+    assert main([*args[:2], "2", *args[3:], "--load-feedforward"]) == 2  # resumed with the default hold
+    assert "recorded with --tare-settle-s 0.5, not the default" in capsys.readouterr().err
+    assert main([*args[:-4], str(tmp_path / "x"), "--load-feedforward"]) == 2
+    assert "--load-feedforward needs --tare-load" in capsys.readouterr().err
+    assert main([*args[:-4], str(tmp_path / "x"), "--tare-settle-s", "12"]) == 2
+    assert "--tare-settle-s must be between 0 and 10 s" in capsys.readouterr().err
+    assert main(["collect", "--out", str(tmp_path / "y"), "--teleop", "keyboard", "--tare-settle-s", "1"]) == 2
     assert "for the scripted expert only" in capsys.readouterr().err
 
 
@@ -177,13 +207,14 @@ def test_the_expert_search_is_recorded_and_kept_on_resume(tmp_path, capsys):
 
 def test_compliance_decoupling_is_recorded_and_kept_on_resume(tmp_path, capsys):
     """--decouple-compliance: kept in the record; a resume without it is refused, as teleop with it."""
-    from filic.data.collection import load_collection, recorded_compliance_decoupling
+    from filic.data.collection import load_collection
+    from filic.data.protocol import LoopProtocol
 
     root = tmp_path / "cd"
     args = ["collect", "--episodes", "2", "--workers", "1", "--image-size", "32x48", "--out", str(root)]
     assert main([*args, "--decouple-compliance"]) == 0
     record = load_collection(root)
-    assert recorded_compliance_decoupling(record) and record["expert_success_rate"] == 1.0
+    assert LoopProtocol.of(record).compliance_decoupling and record["expert_success_rate"] == 1.0
     capsys.readouterr()
     assert main([*args[:2], "3", *args[3:]]) == 2
     assert "recorded with --decouple-compliance" in capsys.readouterr().err

@@ -33,6 +33,7 @@ from filic.data.collection import check_protocol_flags
 from filic.errors import FilicError
 from filic.estimation.estimators import METHODS
 from filic.outputs import prepare_out, progress, summary, write_metrics
+from filic.sim.profiles import PROFILES
 
 FREE_AIR_N = 0.05  # true force below this: nothing touches the peg
 CONTACT_N = 1.0  # true force from this on: contact
@@ -243,13 +244,15 @@ def main(argv: list[str]) -> int:
                         help="the inner loop's Coulomb feed-forward (filic collect --friction-compensation)")
     parser.add_argument("--estimator", default="inverse_dynamics", choices=METHODS,
                         help="the loop's own estimator, whose estimate the expert watches for touch")
+    parser.add_argument("--profile", default="default", choices=sorted(PROFILES),
+                        help="how the plant differs from the twin (filic.sim.profiles; ideal: it does not)")
     args = parser.parse_args(argv)
     if args.episodes < 1 or args.workers < 1:
         raise FilicError("--episodes and --workers must be at least 1")
     check_protocol_flags(args.command_noise_mm, args.friction_compensation)
     out = prepare_out(args.out)
     m = run_experiment(out, args.episodes, args.seed, args.workers, args.command_noise_mm, args.friction_compensation,
-                       args.estimator)
+                       args.estimator, args.profile)
     best = m["variants"][m["best_auc"]]
     base = m["variants"][f"{args.estimator}+cal"]
     touch = m["expert_touch"]

@@ -27,6 +27,7 @@ docs/experiments.md); ``filic experiment table2`` reports both.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import multiprocessing as mp
 import os
 import time
@@ -37,17 +38,8 @@ from typing import Any
 import numpy as np
 
 from filic.control.contact_search import ContactSearch, ContactSearchConfig
-from filic.data.collection import (
-    camera_supersample_of,
-    recorded_block_height,
-    recorded_compliance_decoupling,
-    recorded_estimator,
-    recorded_friction_compensation,
-    recorded_payload,
-    recorded_tare_load,
-    recorded_task,
-    wrist_fovy_of,
-)
+from filic.data.collection import camera_supersample_of, wrist_fovy_of
+from filic.data.protocol import LoopProtocol
 from filic.errors import FilicError
 from filic.estimation.estimators import METHODS
 from filic.eval.failures import failure_summary
@@ -141,15 +133,12 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
         # render as the training data was rendered (checkpoints from before the settings saw point sampling and a
         # 75 deg wrist camera)
         supersample = camera_supersample_of(policy.config.extra)
-        compensation = (recorded_friction_compensation(policy.config.extra) if friction_compensation is None
-                        else friction_compensation)
-        method = recorded_estimator(policy.config.extra) if estimator is None else estimator
-        task = recorded_task(policy.config.extra)  # the block height and tool payload as trained
-        env = PegInHoleEnv(EnvConfig(profile=profile, estimator=method, image_hw=(int(height), int(width)),
+        # the loop, the estimator and the task's draws as trained, the estimator and feed-forward unless given
+        loop = LoopProtocol.of(policy.config.extra).replace(estimator=estimator,
+                                                            friction_compensation=friction_compensation)
+        env = PegInHoleEnv(EnvConfig(profile=profile, image_hw=(int(height), int(width)),
                                      camera_supersample=supersample, wrist_fovy_deg=wrist_fovy_of(policy.config.extra),
-                                     friction_compensation=compensation, task=task,
-                                     compliance_decoupling=recorded_compliance_decoupling(policy.config.extra),
-                                     tare_load=recorded_tare_load(policy.config.extra)))
+                                     **loop.env_settings()))
         first, _ = env.reset(seed=0)
         policy.check_features({k: {"shape": list(np.shape(v))} for k, v in first.items()},
                               what="the peg-in-hole environment")
@@ -315,12 +304,10 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
     # clock), and the ONNX export cached once
     loaded = FilicPolicy.load(checkpoint, backend=backend, ensemble=ensemble, action_steps=action_steps, latent=latent,
                               clock_limit_s=clock_limit_s, device="cpu")  # the checks; CUDA only in the workers
-    if friction_compensation is None:
-        friction_compensation = recorded_friction_compensation(loaded.config.extra)
-    if not 0.0 <= friction_compensation <= 1.0:
-        raise FilicError(f"friction compensation must be in 0..1, got {friction_compensation}")
-    if estimator is None:
-        estimator = recorded_estimator(loaded.config.extra)
+    # as trained unless given; a feed-forward outside 0..1 is a FilicError
+    loop = LoopProtocol.of(loaded.config.extra).replace(estimator=estimator,
+                                                        friction_compensation=friction_compensation)
+    friction_compensation, estimator = loop.friction_compensation, loop.estimator
     if estimator not in METHODS:
         raise FilicError(f"unknown estimator {estimator!r} (known: {', '.join(METHODS)})")
     if contact_search_m:
@@ -361,12 +348,7 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         **summarize_trials(results),
         "seed": seed,
         "profile": profile,
-        "friction_compensation": friction_compensation,
-        "estimator": estimator,
-        "block_height_m": recorded_block_height(loaded.config.extra),  # the task's, as trained
-        "payload_kg": recorded_payload(loaded.config.extra),  # the task's, as trained
-        "compliance_decoupling": recorded_compliance_decoupling(loaded.config.extra),  # the loop's, as trained
-        "tare_load": recorded_tare_load(loaded.config.extra),  # the estimator's tare, as trained
+        **dataclasses.asdict(loop),  # the loop, the estimator and the task's draws the trials ran
         "workers": workers,
         "execution": execution,
         "action_steps": action_steps,

@@ -34,6 +34,7 @@ import argparse
 import itertools
 import json
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -43,15 +44,10 @@ from filic.data.collection import (
     collection_path,
     early_touch_cue,
     load_collection,
-    recorded_block_height,
-    recorded_compliance_decoupling,
-    recorded_estimator,
     recorded_expert_overrides,
     recorded_expert_search,
-    recorded_friction_compensation,
-    recorded_payload,
-    recorded_tare_load,
 )
+from filic.data.protocol import LoopProtocol
 from filic.errors import FilicError
 from filic.estimation.estimators import METHODS
 from filic.eval.demo_time import demonstration_end_times, split_successes
@@ -92,19 +88,17 @@ def default_train_jobs(trainings: int) -> int:
 
 
 def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_size: str,
-                   command_noise_mm: float | None = None, friction_compensation: float | None = None,
-                   estimator: str | None = None, block_height_mm: float | None = None,
-                   expert_search: str | None = None, compliance_decoupling: bool | None = None,
-                   payload_g: float | None = None, tare_load: bool | None = None) -> dict[str, Any]:
+                   command_noise_mm: float | None = None, expert_search: str | None = None,
+                   loop: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Collect (or resume collecting) ``episodes`` expert demonstrations into ``root``.
 
-    ``command_noise_mm`` (DART), ``friction_compensation``, ``estimator``, ``expert_search``,
-    ``compliance_decoupling`` and ``tare_load`` are ``filic collect``'s recording protocol, and ``block_height_mm``
-    and ``payload_g`` its task (``filic collect --block-height-mm``, ``--payload-g``); None takes a recording as it
-    was made and records a new one with ``DEFAULT_COMMAND_NOISE_MM``, ``DEFAULT_FRICTION_COMPENSATION``,
-    ``DEFAULT_ESTIMATOR``, the fixed block, the direct search, the paper's joint springs, the bare peg and the
-    joint-space tare. A recording made with other settings than those given is a FilicError, never silently reused
-    or extended. A dataset FILIC did not record (episodes, no FILIC record) is used as it is: never appended to."""
+    ``command_noise_mm`` (DART), ``expert_search`` and ``loop`` (``filic.data.protocol.LoopProtocol`` field: value,
+    the inner loop, estimator and task draws) are ``filic collect``'s recording protocol; None (or a field not in
+    ``loop``, or None there) takes a recording as it was made and records a new one with
+    ``DEFAULT_COMMAND_NOISE_MM``, the direct search and ``LoopProtocol``'s defaults but ``DEFAULT_ESTIMATOR`` and
+    ``DEFAULT_FRICTION_COMPENSATION``. A recording made with other settings than those given is a FilicError, never
+    silently reused or extended. A dataset FILIC did not record (episodes, no FILIC record) is used as it is: never
+    appended to."""
     from filic.teleop.collect import main as collect_main
 
     if not collection_path(root).exists() and (root / "meta" / "info.json").exists():
@@ -114,32 +108,23 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
         if found > 0:
             return {"episodes": found, "recorded_elsewhere": True}
     record = load_collection(root)
-    check_protocol(root, record, None if command_noise_mm is None else command_noise_mm / 1000, friction_compensation,
-                   estimator, block_height_m=None if block_height_mm is None else block_height_mm / 1000,
-                   expert_search=expert_search, compliance_decoupling=compliance_decoupling,
-                   payload_kg=None if payload_g is None else payload_g / 1000, tare_load=tare_load)
+    given = dict(loop or {})
+    check_protocol(root, record, given, None if command_noise_mm is None else command_noise_mm / 1000,
+                   expert_search=expert_search)
     expert_set: list[str] = []
+    protocol = LoopProtocol(estimator=DEFAULT_ESTIMATOR,
+                            friction_compensation=DEFAULT_FRICTION_COMPENSATION).replace(**given)
     if record.get("attempts"):  # a resumed recording goes on as it was made
         expert_set = [f"--expert-set={k}={json.dumps(v)}" for k, v in recorded_expert_overrides(record).items()]
         command_noise_mm = 1000 * float(record.get("command_noise_m") or 0.0)
-        friction_compensation = recorded_friction_compensation(record)
-        estimator = recorded_estimator(record)
-        block_height_mm = 1000 * recorded_block_height(record)
-        payload_g = 1000 * recorded_payload(record)
+        protocol = LoopProtocol.of(record)
         expert_search = recorded_expert_search(record)
-        compliance_decoupling = recorded_compliance_decoupling(record)
-        tare_load = recorded_tare_load(record)
     noise = DEFAULT_COMMAND_NOISE_MM if command_noise_mm is None else command_noise_mm
-    compensation = DEFAULT_FRICTION_COMPENSATION if friction_compensation is None else friction_compensation
     if record.get("episodes", 0) >= episodes:
         return record
     collect_main(["--episodes", str(episodes), "--out", str(root), "--seed", str(seed), "--workers", str(workers),
                   "--image-size", image_size, "--command-noise-mm", f"{noise:g}",
-                  "--friction-compensation", f"{compensation:g}", "--estimator", estimator or DEFAULT_ESTIMATOR,
-                  "--block-height-mm", f"{block_height_mm or 0.0:g}", "--payload-g", f"{payload_g or 0.0:g}",
-                  "--expert-search", expert_search or "direct"]
-                 + (["--decouple-compliance"] if compliance_decoupling else [])
-                 + (["--tare-load"] if tare_load else []) + expert_set)
+                  "--expert-search", expert_search or "direct", *protocol.collect_args(), *expert_set])
     return load_collection(root)
 
 
@@ -738,13 +723,11 @@ def _leakage_rows(leak: dict[str, list[float]]) -> list[str]:
 def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | None, seed: int, workers: int,
                dataset: Path | None, image_size: str, ensemble_too: bool = True, seeds: int = 1,
                dagger_episodes: int = 0, action_steps: int = DEFAULT_ACTION_STEPS,
-               command_noise_mm: float | None = None, friction_compensation: float | None = None,
-               estimator: str | None = None, train_jobs: int | None = None,
-               train_threads: int | None = None, block_height_mm: float | None = None,
+               command_noise_mm: float | None = None, loop: Mapping[str, Any] | None = None,
+               train_jobs: int | None = None, train_threads: int | None = None,
                contact_search_mm: float = 0.0, expert_search: str | None = None,
-               policy_set: tuple[str, ...] = (), compliance_decoupling: bool | None = None,
-               latent: str = "zero", eval_device: str = "cpu", clock_held: bool = True,
-               payload_g: float | None = None, tare_load: bool | None = None) -> dict[str, Any]:
+               policy_set: tuple[str, ...] = (), latent: str = "zero", eval_device: str = "cpu",
+               clock_held: bool = True) -> dict[str, Any]:
     t0 = time.perf_counter()
     previous = _previous_invocations(out / "metrics.json")
     _check_policy_set(out, policy_set)
@@ -757,9 +740,8 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
         return value
 
     data_root = dataset if dataset is not None else out / "dataset"
-    collection = timed("collect", ensure_dataset, data_root, demos, seed, workers, image_size,
-                       command_noise_mm, friction_compensation, estimator, block_height_mm, expert_search,
-                       compliance_decoupling, payload_g, tare_load)
+    collection = timed("collect", ensure_dataset, data_root, demos, seed, workers, image_size, command_noise_mm,
+                       expert_search, loop)
     specs = [(v + seed_suffix(k), v, seed + k) for k in range(seeds) for v in VARIANTS]
     jobs = default_train_jobs(len(specs)) if train_jobs is None else min(train_jobs, len(specs))
     if jobs > 1 and train_threads is None:
@@ -829,7 +811,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
     leak, leak_search = cue_leakage(data_root, seed)
     demo_landing = demonstration_landings(demo_data)
     within = within_demonstration_time(demo_times, results, ensembled)
-    by_payload = successes_by_payload(chunk_evals, recorded_payload(collection))
+    by_payload = successes_by_payload(chunk_evals, LoopProtocol.of(collection).payload_kg)
     seconds = time.perf_counter() - t0
     invocations = [*previous, {"seconds": round(seconds, 1), "stages": stage_s}]
     ran = ", ".join(f"{k} {v / 60:.1f}" for k, v in stage_s.items() if v >= 1.0) or "nothing (all reused)"
@@ -915,28 +897,30 @@ def recording_note(collection: dict[str, Any]) -> str:
     friction feed-forward (``--friction-compensation``) and the wrench estimator (``--estimator``), where they differ
     from the paper's protocol."""
     noise = float(collection.get("command_noise_m") or 0.0)
+    loop = LoopProtocol.of(collection)
     note = f"; DART: executed with {1000 * noise:g} mm command noise" if noise else ""
-    compensation = recorded_friction_compensation(collection)
-    if compensation:
-        note += f"; inner loop with {compensation:g} x the identified Coulomb friction fed forward"
-    estimator = recorded_estimator(collection)
-    if estimator != "inverse_dynamics":  # the paper's eq. 6
-        note += f"; wrench estimator {estimator}"
-    height = recorded_block_height(collection)
-    if height:
-        note += f"; the block raised or lowered within +-{1000 * height:g} mm per episode (beyond the paper)"
-    payload = recorded_payload(collection)
-    if payload:
-        note += (f"; the tool loaded with 0..{1000 * payload:g} g per episode, unknown to the twin, tared out of the "
-                 "wrench only (beyond the paper)")
-    if recorded_tare_load(collection):
+    if loop.friction_compensation:
+        note += f"; inner loop with {loop.friction_compensation:g} x the identified Coulomb friction fed forward"
+    if loop.estimator != "inverse_dynamics":  # the paper's eq. 6
+        note += f"; wrench estimator {loop.estimator}"
+    if loop.block_height_m:
+        note += (f"; the block raised or lowered within +-{1000 * loop.block_height_m:g} mm per episode (beyond the "
+                 "paper)")
+    if loop.payload_kg:
+        note += (f"; the tool loaded with 0..{1000 * loop.payload_kg:g} g per episode, unknown to the twin, tared out "
+                 "of the wrench only (beyond the paper)")
+    if loop.tare_load:
         note += ("; the estimator's tare identifies a load at the tool and follows it through the pose (beyond the "
                  "paper)")
+    if loop.load_feedforward:
+        note += "; the inner loop also holds the identified load (its gravity fed forward; beyond the paper)"
+    if loop.tare_settle_s is not None:
+        note += f"; the start pose held {loop.tare_settle_s:g} s before the tare"
     search = recorded_expert_search(collection)
     if search != "direct":
         start = "a random start direction each search" if search == "spiral_random" else "starting towards +x"
         note += f"; the expert's correction a blind spiral around where it touched, {start} (beyond the paper)"
-    if recorded_compliance_decoupling(collection):
+    if loop.compliance_decoupling:
         note += "; inner loop with compliance decoupling: a press does not push the tip sideways (beyond the paper)"
     overrides = recorded_expert_overrides(collection)
     if overrides:
@@ -1032,6 +1016,14 @@ def main(argv: list[str]) -> int:
                         help="record with the estimator's load tare at the tool (filic collect --tare-load; the "
                              "policies run with the recording's; default: a given or finished recording's own, off "
                              "for a new one)")
+    parser.add_argument("--load-feedforward", action="store_true", default=None,
+                        help="with --tare-load: record with the identified load's gravity fed forward (filic collect "
+                             "--load-feedforward; the policies run with the recording's; default: a given or finished "
+                             "recording's own, off for a new one)")
+    parser.add_argument("--tare-settle-s", type=float, default=None, metavar="S",
+                        help="record with the start pose held S seconds before the estimator's tare (filic collect "
+                             "--tare-settle-s; the policies run with the recording's; default: a given or finished "
+                             "recording's own, LoopConfig's for a new one)")
     parser.add_argument("--train-jobs", type=int, default=None, metavar="J",
                         help="trainings run side by side, one process each (default: "
                              f"{DEFAULT_CPU_TRAIN_JOBS} without CUDA, 1 with it)")
@@ -1063,7 +1055,13 @@ def main(argv: list[str]) -> int:
     if (args.train_jobs is not None and args.train_jobs < 1) or (args.train_threads is not None
                                                                   and args.train_threads < 1):
         raise FilicError("--train-jobs and --train-threads must be at least 1")
-    check_protocol_flags(args.command_noise_mm, args.friction_compensation, args.block_height_mm, args.payload_g)
+    check_protocol_flags(args.command_noise_mm, args.friction_compensation, args.block_height_mm, args.payload_g,
+                         args.tare_settle_s)
+    loop = {"estimator": args.estimator, "friction_compensation": args.friction_compensation,
+            "block_height_m": None if args.block_height_mm is None else args.block_height_mm / 1000,
+            "payload_kg": None if args.payload_g is None else args.payload_g / 1000,
+            "compliance_decoupling": args.decouple_compliance, "tare_load": args.tare_load,
+            "load_feedforward": args.load_feedforward, "tare_settle_s": args.tare_settle_s}
     if args.contact_search_mm:  # a one-line error now, not after the recording and the trainings
         from filic.control.contact_search import ContactSearchConfig
 
@@ -1078,11 +1076,9 @@ def main(argv: list[str]) -> int:
     out = prepare_out(args.out)
     m = run_table2(out, args.preset, args.demos, args.trials, args.steps, args.seed, args.workers,
                    Path(args.dataset) if args.dataset else None, image_size, not args.no_ensemble_eval,
-                   args.seeds, args.dagger_episodes, args.action_steps, args.command_noise_mm,
-                   args.friction_compensation, args.estimator, args.train_jobs, args.train_threads,
-                   args.block_height_mm, args.contact_search_mm, args.expert_search, tuple(args.set),
-                   args.decouple_compliance, args.latent, eval_device, not args.no_clock_held_eval, args.payload_g,
-                   args.tare_load)
+                   args.seeds, args.dagger_episodes, args.action_steps, args.command_noise_mm, loop,
+                   args.train_jobs, args.train_threads, args.contact_search_mm, args.expert_search, tuple(args.set),
+                   args.latent, eval_device, not args.no_clock_held_eval)
     after = ""
     if m["with_clock_held"]:
         after += f"; clock held at {m['with_clock_held']['clock_limit_s']:.2f} s " + ", ".join(

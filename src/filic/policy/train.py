@@ -30,15 +30,10 @@ from filic.data.collection import (
     camera_supersample_of,
     collection_path,
     load_collection,
-    recorded_block_height,
-    recorded_compliance_decoupling,
-    recorded_estimator,
-    recorded_friction_compensation,
-    recorded_payload,
-    recorded_tare_load,
     wrist_fovy_of,
 )
 from filic.data.lerobot import LeRobotDataset
+from filic.data.protocol import LoopProtocol
 from filic.errors import FilicError
 from filic.outputs import prepare_out, progress, summary, write_metrics
 from filic.policy import checkpoint as ckpt
@@ -303,17 +298,7 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
         record = load_collection(ds.root) if collection_path(ds.root).exists() else None
         if record is not None:
             extra = {"camera_supersample": camera_supersample_of(record), "wrist_fovy_deg": wrist_fovy_of(record),
-                     "estimator": recorded_estimator(record)}
-            if recorded_friction_compensation(record):
-                extra["friction_compensation"] = recorded_friction_compensation(record)
-            if recorded_block_height(record):
-                extra["block_height_m"] = recorded_block_height(record)
-            if recorded_payload(record):
-                extra["payload_kg"] = recorded_payload(record)
-            if recorded_compliance_decoupling(record):
-                extra["compliance_decoupling"] = True
-            if recorded_tare_load(record):
-                extra["tare_load"] = True
+                     **LoopProtocol.of(record).to_record()}
             cfg = dataclasses.replace(cfg, extra={**cfg.extra, **extra})
         seed = args.seed
         torch.manual_seed(seed)

@@ -32,6 +32,7 @@ from filic.data.collection import (
     load_collection,
     wrist_fovy_of,
 )
+from filic.data.protocol import LoopProtocol
 from filic.errors import FilicError
 from filic.outputs import progress, summary, write_json
 
@@ -78,15 +79,10 @@ class CollectJob:
     corrective: bool
     image_hw: tuple[int, int]
     profile: str
-    estimator: str
+    loop: LoopProtocol
     command_noise_m: float = 0.0
-    friction_compensation: float = 0.0
-    block_height_m: float = 0.0
     expert_search: str = "direct"
-    compliance_decoupling: bool = False
     expert_overrides: dict[str, Any] | None = None  # filic collect --expert-set (ExpertConfig field: value)
-    payload_kg: float = 0.0
-    tare_load: bool = False  # the estimator's load tare at the tool (LoopConfig.tare_load_body)
 
 
 _ENV: Any = None
@@ -95,12 +91,8 @@ _ENV: Any = None
 def _worker_env(job: CollectJob) -> Any:
     global _ENV
     from filic.sim.env import EnvConfig, PegInHoleEnv
-    from filic.sim.tasks.peg_in_hole import PegInHoleConfig
 
-    cfg = EnvConfig(profile=job.profile, estimator=job.estimator, image_hw=job.image_hw,
-                    friction_compensation=job.friction_compensation,
-                    compliance_decoupling=job.compliance_decoupling, tare_load=job.tare_load,
-                    task=PegInHoleConfig(perturb_height_m=job.block_height_m, payload_kg=job.payload_kg))
+    cfg = EnvConfig(profile=job.profile, image_hw=job.image_hw, **job.loop.env_settings())
     if _ENV is None or _ENV.cfg != cfg:
         _ENV = PegInHoleEnv(cfg)
     return _ENV
@@ -222,30 +214,20 @@ def open_writer(root: Path, image_hw: tuple[int, int], video: str | None) -> LeR
 
 
 def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_hw: tuple[int, int],
-                     profile: str, estimator: str, max_attempt_factor: float = 1.5,
-                     video: str | None = None, command_noise_m: float = 0.0,
-                     friction_compensation: float = 0.0, block_height_m: float = 0.0,
-                     expert_search: str = "direct", compliance_decoupling: bool = False,
-                     expert_overrides: dict[str, Any] | None = None, payload_kg: float = 0.0,
-                     tare_load: bool = False) -> dict[str, Any]:
+                     profile: str, loop: LoopProtocol, max_attempt_factor: float = 1.5,
+                     video: str | None = None, command_noise_m: float = 0.0, expert_search: str = "direct",
+                     expert_overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """Record ``episodes`` successful expert demonstrations into ``root`` (resuming if it exists).
 
+    ``loop``: the environment's inner loop, estimator and task draws (``filic.data.protocol.LoopProtocol``), kept in
+    the record so that training and evaluation run them the same way. Each episode's payload (kg) and the load the
+    estimator's tare identified (kg) go into its metadata when the protocol draws a payload or tares the load.
     ``command_noise_m`` > 0: DART (Laskey et al. 2017). The robot executes the expert's command plus Gaussian
     noise of this std (m, per axis, per tick, world frame); the recorded ``action`` stays the expert's command.
     The joint torque then shows the lead of a command that is not the label, so a policy cannot just copy it.
-    ``friction_compensation``: the inner loop's Coulomb feed-forward (``filic.control.friction_compensation``),
-    kept in the record so that training and evaluation run the loop the same way. ``block_height_m`` > 0: the
-    block is raised or lowered uniformly within +- this (m) each episode (``PegInHoleConfig.perturb_height_m``),
-    kept in the record so that evaluation draws its trials the same way. ``expert_search``: how the expert searches
-    on the face (``filic.teleop.expert.EXPERT_SEARCHES``), kept in the record. ``compliance_decoupling``: the inner
-    loop runs the joint stiffness matrix with no cross terms between the TCP's forces
-    (``filic.control.impedance.decoupled_stiffness``), kept in the record. ``expert_overrides``: scripted-expert
-    settings changed from ``ExpertConfig``'s defaults (field: value, ``--expert-set``), kept in the record.
-    ``payload_kg`` > 0: the tool carries an extra mass uniform in 0..this (kg) each episode, which the digital twin
-    does not know (``PegInHoleConfig.payload_kg``), kept in the record and each episode's draw in its metadata.
-    ``tare_load``: the estimator's tare identifies a point load at the tool and follows it through the pose
-    (``filic.estimation.estimators``, track_load), kept in the record and each episode's identified load (kg) in
-    its metadata."""
+    ``expert_search``: how the expert searches on the face (``filic.teleop.expert.EXPERT_SEARCHES``), kept in the
+    record. ``expert_overrides``: scripted-expert settings changed from ``ExpertConfig``'s defaults (field: value,
+    ``--expert-set``), kept in the record."""
     from filic.sim.env import EnvConfig, wrist_fovy_of_robot
     from filic.teleop.expert import EXPERT_VERSION, expert_config
 
@@ -259,22 +241,12 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     _check_camera_model(root, record, supersample, fovy)
     record["attempts"] = [a for a in record["attempts"] if a["saved"] is False or a["episode"] < writer.num_episodes]
     previous_seconds = float(record.get("seconds") or 0.0)
-    check_protocol(root, record, command_noise_m, friction_compensation, estimator, EXPERT_VERSION, block_height_m,
-                   expert_search, compliance_decoupling, overrides, payload_kg, tare_load)
-    record.update(task="peg_in_hole", seed=seed, profile=profile, estimator=estimator, image_hw=list(image_hw),
+    check_protocol(root, record, loop, command_noise_m, EXPERT_VERSION, expert_search, overrides)
+    record.update(task="peg_in_hole", seed=seed, profile=profile, image_hw=list(image_hw),
                   camera_supersample=supersample, wrist_fovy_deg=fovy, video=writer.video_quality,
-                  command_noise_m=command_noise_m, friction_compensation=friction_compensation,
-                  expert_version=EXPERT_VERSION)
-    if block_height_m:  # absent: the fixed block (records from before the setting read the same)
-        record["block_height_m"] = block_height_m
-    if payload_kg:  # absent: the bare peg (records from before the setting read the same)
-        record["payload_kg"] = payload_kg
+                  command_noise_m=command_noise_m, expert_version=EXPERT_VERSION, **loop.to_record())
     if expert_search != "direct":  # absent: the direct search (records from before the setting read the same)
         record["expert_search"] = expert_search
-    if compliance_decoupling:  # absent: the paper's joint springs (records from before the setting read the same)
-        record["compliance_decoupling"] = True
-    if tare_load:  # absent: the paper's joint-space tare (records from before the setting read the same)
-        record["tare_load"] = True
     if overrides:  # absent: ExpertConfig's defaults (records from before the setting read the same)
         record["expert_overrides"] = {k: list(v) if isinstance(v, tuple) else v for k, v in overrides.items()}
     next_attempt = 1 + max((a["attempt"] for a in record["attempts"]), default=-1)
@@ -283,9 +255,8 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     if remaining <= 0:
         writer.finalize()
         return record
-    jobs = [CollectJob(a, seed + a, corrective_attempt(a), image_hw, profile, estimator, command_noise_m,
-                       friction_compensation, block_height_m, expert_search, compliance_decoupling, overrides or None,
-                       payload_kg, tare_load)
+    jobs = [CollectJob(a, seed + a, corrective_attempt(a), image_hw, profile, loop, command_noise_m, expert_search,
+                       overrides or None)
             for a in range(next_attempt, max_attempts)]
     bar = progress(range(remaining), desc="collect", total=remaining)
     bar_iter = iter(bar)
@@ -300,8 +271,8 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
                     "corrective": result["corrective"], "attempt": result["attempt"],
                     "events": [[name, int(step)] for name, step in result["events"]],
                     "hole_xy": result["hole_xy"], "block_top_m": result["block_top_m"],
-                    **({"payload_kg": result["payload_kg"]} if payload_kg else {}),
-                    **({"tare_load_kg": result["tare_load_kg"]} if tare_load else {}),
+                    **({"payload_kg": result["payload_kg"]} if loop.payload_kg else {}),
+                    **({"tare_load_kg": result["tare_load_kg"]} if loop.tare_load else {}),
                 })
                 saved = True
                 next(bar_iter, None)
@@ -341,12 +312,11 @@ def collect_teleop(root: Path, episodes: int, device_name: str, image_hw: tuple[
     writer = open_writer(root, image_hw, video)
     record = load_collection(root)
     _check_camera_model(root, record, env.cfg.camera_supersample, env.wrist_fovy_deg)
-    check_protocol(root, record, None, friction_compensation, estimator, block_height_m=0.0, expert_search="direct",
-                   expert_overrides={}, payload_kg=0.0)
+    loop = LoopProtocol(estimator=estimator, friction_compensation=friction_compensation)
+    check_protocol(root, record, loop, expert_search="direct", expert_overrides={})
     record["camera_supersample"] = env.cfg.camera_supersample
     record["wrist_fovy_deg"] = env.wrist_fovy_deg
-    record["estimator"] = estimator
-    record["friction_compensation"] = friction_compensation
+    record.update(loop.to_record())
     record["video"] = writer.video_quality
     t0 = time.perf_counter()
     try:
@@ -453,6 +423,15 @@ def main(argv: list[str]) -> int:
                         "the present pose afterwards, instead of only a fixed joint-space bias (beyond the paper; for "
                         "--payload-g); training and evaluation then run the estimator the same way (scripted expert "
                         "only)")
+    parser.add_argument("--load-feedforward", action="store_true",
+                        help="with --tare-load: the inner loop also feeds forward the identified load's gravity "
+                        "torque, so that the arm does not sag under it (beyond the paper; "
+                        "LoopConfig.load_feedforward); training and evaluation then run the loop the same way "
+                        "(scripted expert only)")
+    parser.add_argument("--tare-settle-s", type=float, default=None, metavar="S",
+                        help="hold the start pose S seconds (0..10) before the estimator's tare (default: 2 host "
+                        "ticks, or 1 s with --tare-load; LoopConfig.settle); training and evaluation then start "
+                        "their episodes the same way (scripted expert only)")
     parser.add_argument("--expert-search", choices=list(EXPERT_SEARCHES), default="direct",
                         help="how the scripted expert searches once the peg lands on the face: 'direct' slides "
                         "towards the hole it sees (the paper's correction), 'spiral' searches blind around where it "
@@ -470,11 +449,14 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1:
         raise FilicError("--episodes must be at least 1")
-    check_protocol_flags(args.command_noise_mm, args.friction_compensation, args.block_height_mm, args.payload_g)
+    check_protocol_flags(args.command_noise_mm, args.friction_compensation, args.block_height_mm, args.payload_g,
+                         args.tare_settle_s)
     if (args.command_noise_mm or args.block_height_mm or args.payload_g or args.expert_search != "direct"
-            or args.decouple_compliance or args.expert_set or args.tare_load) and args.teleop:
+            or args.decouple_compliance or args.expert_set or args.tare_load or args.load_feedforward
+            or args.tare_settle_s is not None) and args.teleop:
         raise FilicError("--command-noise-mm, --block-height-mm, --payload-g, --expert-search, --expert-set, "
-                         "--decouple-compliance and --tare-load are for the scripted expert only")
+                         "--decouple-compliance, --tare-load, --load-feedforward and --tare-settle-s are for the "
+                         "scripted expert only")
     from filic.settings import parse_set
     from filic.teleop.expert import expert_config
 
@@ -493,14 +475,15 @@ def main(argv: list[str]) -> int:
     root.mkdir(parents=True, exist_ok=True)
     if args.teleop:
         record = collect_teleop(root, args.episodes, args.teleop, image_hw, args.profile, args.estimator, args.seed,
-                                args.video)
+                                args.video, args.friction_compensation)
     else:
-        record = collect_scripted(root, args.episodes, args.seed, args.workers, image_hw, args.profile,
-                                  args.estimator, video=args.video, command_noise_m=args.command_noise_mm / 1000,
-                                  friction_compensation=args.friction_compensation,
-                                  block_height_m=args.block_height_mm / 1000, expert_search=args.expert_search,
-                                  compliance_decoupling=args.decouple_compliance, expert_overrides=expert_overrides,
-                                  payload_kg=args.payload_g / 1000, tare_load=args.tare_load)
+        loop = LoopProtocol(estimator=args.estimator, friction_compensation=args.friction_compensation,
+                            compliance_decoupling=args.decouple_compliance, tare_load=args.tare_load,
+                            load_feedforward=args.load_feedforward, tare_settle_s=args.tare_settle_s,
+                            block_height_m=args.block_height_mm / 1000, payload_kg=args.payload_g / 1000)
+        record = collect_scripted(root, args.episodes, args.seed, args.workers, image_hw, args.profile, loop,
+                                  video=args.video, command_noise_m=args.command_noise_mm / 1000,
+                                  expert_search=args.expert_search, expert_overrides=expert_overrides)
     size_mb = sum(p.stat().st_size for p in root.rglob("*") if p.is_file() and ".cache" not in p.parts) / 1e6
     record["dataset_size_mb"] = size_mb
     write_json(collection_path(root), record)

@@ -33,16 +33,12 @@ from filic.data.collection import (
     camera_supersample_of,
     collection_path,
     load_collection,
-    recorded_block_height,
-    recorded_estimator,
     recorded_expert_overrides,
     recorded_expert_search,
     recorded_expert_version,
-    recorded_friction_compensation,
-    recorded_payload,
-    recorded_tare_load,
     wrist_fovy_of,
 )
+from filic.data.protocol import LoopProtocol
 from filic.errors import FilicError
 from filic.eval.rollout import DEFAULT_ACTION_STEPS
 from filic.outputs import progress, summary, write_json
@@ -164,7 +160,7 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     record = load_collection(out)
     if not record.get("attempts"):
         raise FilicError(f"{out} was not recorded by `filic collect` (no {collection_path(out).name})")
-    profile, estimator = str(record.get("profile", "default")), recorded_estimator(record)
+    profile, loop = str(record.get("profile", "default")), LoopProtocol.of(record)
     height, width = (int(x) for x in record["image_hw"])
     image_hw = (height, width)
     supersample = camera_supersample_of(policy.config.extra)
@@ -179,22 +175,10 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
         raise FilicError(f"{demos} was recorded by the scripted expert version {recorded_expert_version(record)}, "
                          f"the rollouts would be labelled by version {EXPERT_VERSION} (it notices touch "
                          "differently): record the demonstrations again")
-    trained_height, height_m = recorded_block_height(policy.config.extra), recorded_block_height(record)
-    if trained_height != height_m:
-        raise FilicError(f"the checkpoint was trained with the block height perturbed by +-{1000 * trained_height:g} "
-                         f"mm, {demos} was recorded with +-{1000 * height_m:g} mm")
-    trained_payload, payload_kg = recorded_payload(policy.config.extra), recorded_payload(record)
-    if trained_payload != payload_kg:
-        raise FilicError(f"the checkpoint was trained with a tool payload of 0..{1000 * trained_payload:g} g, {demos} "
-                         f"was recorded with 0..{1000 * payload_kg:g} g")
-    trained_load_tare = recorded_tare_load(policy.config.extra)
-    if trained_load_tare != recorded_tare_load(record):
-        raise FilicError(f"the checkpoint was trained {'with' if trained_load_tare else 'without'} the estimator's "
-                         f"load tare, {demos} was recorded {'without' if trained_load_tare else 'with'} it")
-    trained_on = recorded_estimator(policy.config.extra)
-    if trained_on != estimator:
-        raise FilicError(f"the checkpoint was trained on the {trained_on} estimate, {demos} was recorded with "
-                         f"{estimator}")
+    differences = LoopProtocol.of(policy.config.extra).differences(loop)  # the rollouts run the recording's
+    if differences:
+        raise FilicError(f"the checkpoint was trained on a recording made {'; '.join(differences)} ({demos}'s): "
+                         "the rollouts would run another loop than the demonstrations")
     writer = open_writer(out, image_hw, None)  # FilicError unless it holds `filic collect`'s features
     weights = weights_sha256(checkpoint)
     dagger = record.setdefault("dagger", {"checkpoint": str(checkpoint), "weights_sha256": weights,
@@ -212,8 +196,8 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     t0 = time.perf_counter()
     previous = float(dagger.get("seconds") or 0.0)
     if done < episodes:
-        compensation = recorded_friction_compensation(record)
-        jobs = [RolloutJob(str(checkpoint), i, first_seed + i, profile, backend, image_hw, estimator, compensation,
+        jobs = [RolloutJob(str(checkpoint), i, first_seed + i, profile, backend, image_hw, loop.estimator,
+                           loop.friction_compensation,
                            action_steps, recorded_expert_search(record), recorded_expert_overrides(record) or None)
                 for i in range(done, episodes)]
         bar = progress(pool_results(run_relabelled_rollout, jobs, workers), desc="dagger", total=len(jobs))

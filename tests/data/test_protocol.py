@@ -1,0 +1,75 @@
+"""The loop protocol: one record of a recording's loop, estimator and task draws, read, written and compared."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from filic.data.protocol import LoopProtocol
+from filic.errors import FilicError
+
+
+def test_a_record_without_the_settings_reads_as_the_paper_loop() -> None:
+    """Keys absent (recordings from before each setting) read as the defaults; the record a default protocol writes
+    holds the estimator and the friction feed-forward only, as records always have."""
+    assert LoopProtocol.of({"attempts": []}) == LoopProtocol()
+    assert LoopProtocol().to_record() == {"estimator": "inverse_dynamics", "friction_compensation": 0.0}
+
+
+def test_every_setting_survives_the_record_and_reaches_the_environment() -> None:
+    """to_record -> of gives the same protocol back (also through JSON's ints), and env_settings builds an EnvConfig
+    that runs every field."""
+    import json
+
+    from filic.sim.env import EnvConfig
+
+    loop = LoopProtocol(estimator="momentum_observer", friction_compensation=1.0, compliance_decoupling=True,
+                        tare_load=True, load_feedforward=True, tare_settle_s=0.5, block_height_m=0.005,
+                        payload_kg=1.0)
+    record = json.loads(json.dumps(loop.to_record()))
+    assert set(record) == {f.name for f in dataclasses.fields(loop)}
+    assert LoopProtocol.of(record) == loop
+    cfg = EnvConfig(**loop.env_settings())
+    assert (cfg.estimator, cfg.friction_compensation, cfg.compliance_decoupling, cfg.tare_load, cfg.load_feedforward,
+            cfg.tare_settle_s) == ("momentum_observer", 1.0, True, True, True, 0.5)
+    assert (cfg.task.perturb_height_m, cfg.task.payload_kg) == (0.005, 1.0)
+
+
+def test_the_collect_flags_record_the_same_protocol() -> None:
+    """collect_args: the flags `filic collect` records this protocol with (each flag once, the values as given)."""
+    loop = LoopProtocol(tare_load=True, load_feedforward=True, tare_settle_s=0.25, payload_kg=0.4)
+    args = loop.collect_args()
+    assert args[args.index("--payload-g") + 1] == "400" and args[args.index("--tare-settle-s") + 1] == "0.25"
+    assert "--tare-load" in args and "--load-feedforward" in args and "--decouple-compliance" not in args
+    assert "--tare-settle-s" not in LoopProtocol().collect_args()
+
+
+@pytest.mark.parametrize("bad, words", [
+    ({"friction_compensation": 1.5}, "--friction-compensation must be between 0 and 1"),
+    ({"block_height_m": 0.02}, "--block-height-mm must be between 0 and 10 mm"),
+    ({"payload_kg": -0.1}, "--payload-g must be between 0 and 1000 g"),
+    ({"tare_settle_s": 11.0}, "--tare-settle-s must be between 0 and 10 s"),
+    ({"load_feedforward": True}, "--load-feedforward needs --tare-load"),
+])
+def test_settings_out_of_range_are_refused_in_one_line(bad: dict[str, object], words: str) -> None:
+    with pytest.raises(FilicError, match=words):
+        LoopProtocol(**bad)  # type: ignore[arg-type]
+    with pytest.raises(FilicError, match=words):  # and so in a corrupt record
+        LoopProtocol.of({**bad, "tare_load": bad.get("tare_load", False)})
+
+
+def test_a_mismatch_names_the_first_flag_that_differs() -> None:
+    """mismatch: the given fields only, None not checked; differences: every field that differs, in words."""
+    had = LoopProtocol(tare_load=True, payload_kg=1.0, tare_settle_s=0.5)
+    assert had.mismatch({"tare_load": True, "payload_kg": 1.0, "estimator": None}) is None
+    assert had.mismatch({"payload_kg": 0.4}) == "with --payload-g 1000, not 400"
+    assert had.mismatch({"tare_load": False}) == "with --tare-load"
+    assert LoopProtocol().mismatch({"tare_load": True}) == "without --tare-load"
+    assert had.mismatch({"tare_settle_s": None}) is None
+    assert LoopProtocol().mismatch({"tare_settle_s": 1.0}) == ("without --tare-settle-s (the default), not "
+                                                                 "--tare-settle-s 1")
+    assert had.differences(LoopProtocol()) == ["with --tare-load", "with --tare-settle-s 0.5, not the default",
+                                               "with --payload-g 1000, not 0"]
+    assert had.mismatch(LoopProtocol(tare_load=True, payload_kg=1.0)) == "with --tare-settle-s 0.5, not the default"
+    assert had.replace(payload_kg=None, estimator="momentum_observer").payload_kg == 1.0
