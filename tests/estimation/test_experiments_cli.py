@@ -24,7 +24,7 @@ def test_bench_estimator_cli_runs(tmp_path):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["max_abs_diff_fast_vs_naive_n"] < 1e-6
     assert metrics["max_abs_diff_offline_vs_online_n"] < 1e-6
-    for key in ("single_us_median", "naive_single_us_median", "batch_estimates_per_s"):
+    for key in ("single_us_median", "naive_single_us_median", "batch_estimates_per_s", "single_us_median_load_tare"):
         assert metrics[key] > 0
 
 

@@ -28,6 +28,8 @@ from filic.estimation.twin import DigitalTwin
 from filic.outputs import prepare_out, summary, write_metrics
 from filic.robots.config import RobotConfig
 
+LOAD_BODY = "tool"  # the robot file's tool body, at whose centre of mass `--tare-load` puts the load (sim.env)
+
 
 class NaiveEstimator:
     """The paper's released estimator, for comparison: mj_forward + mj_inverse + np.linalg.pinv per call."""
@@ -89,6 +91,10 @@ def run_bench(
     naive_us = _time_per_call(naive.update, samples, repeats)
     near = [(robot.home_q_rad + rng.uniform(-0.3, 0.3, n), v, tau) for _, v, tau in samples]
     near_us = _time_per_call(fast.update_arrays, near, repeats)
+    loaded = InverseDynamicsEstimator(DigitalTwin(robot))  # with a load tare (--tare-load): its gravity each call
+    loaded.track_load(LOAD_BODY)
+    loaded.load_kg = 0.5
+    loaded_us = _time_per_call(loaded.update_arrays, samples, repeats)
     offline = OfflineEstimator(robot)
     qb = rng.uniform(lo * 0.8, hi * 0.8, (batch, n))
     vb = rng.normal(0, 0.5, (batch, n))
@@ -106,6 +112,7 @@ def run_bench(
         "naive_single_us_median": float(np.median(naive_us)),
         "speedup_vs_naive": float(np.median(naive_us) / np.median(fast_us)),
         "single_us_median_near_home": float(np.median(near_us)),
+        "single_us_median_load_tare": float(np.median(loaded_us)),
         "svd_fallback_fraction": float(np.mean(np.array(sigma_min) < SIGMA_MIN)),
         "batch_estimates_per_s": float(batch / np.median(runs)),
         "batch_size": batch,
@@ -133,7 +140,8 @@ def main(argv: list[str]) -> int:
     metrics = run_bench(RobotConfig.load(args.robot), calls=args.calls, batch=args.batch, seed=args.seed)
     write_metrics(out, metrics)
     summary(
-        f"estimator: online {metrics['single_us_median']:.1f} us median (naive "
+        f"estimator: online {metrics['single_us_median']:.1f} us median ({metrics['single_us_median_load_tare']:.1f} "
+        f"us with a load tare; naive "
         f"{metrics['naive_single_us_median']:.1f} us, {metrics['speedup_vs_naive']:.1f}x), offline "
         f"{metrics['batch_estimates_per_s']:,.0f} estimates/s -> {out}/metrics.json"
     )
