@@ -82,6 +82,8 @@ def test_estimators_experiment_rejects_bad_arguments(capsys: pytest.CaptureFixtu
     assert "--episodes and --workers must be at least 1" in capsys.readouterr().err
     assert cli_main(["experiment", "estimators", "--out", "/tmp/x", "--command-noise-mm", "20"]) == 2
     assert "--command-noise-mm must be between 0 and 10 mm" in capsys.readouterr().err
+    assert cli_main(["experiment", "estimators", "--out", "/tmp/x", "--command-noise-tau-s", "11"]) == 2
+    assert "--command-noise-tau-s must be between 0 and 10 s" in capsys.readouterr().err
     with pytest.raises(SystemExit):  # argparse's one line and usage
         cli_main(["experiment", "estimators", "--out", "/tmp/x", "--profile", "nope"])
     assert "invalid choice: 'nope'" in capsys.readouterr().err

@@ -239,6 +239,9 @@ def test_table2_records_with_the_protocol_asked_for(tmp_path: Path, monkeypatch:
                           loop={"tare_load": True, "load_feedforward": True, "tare_settle_s": 0.5, "payload_kg": 0.4})
     assert {"--tare-load", "--load-feedforward"} <= set(calls[2]) and flag(calls[2], "--tare-settle-s") == 0.5
     assert flag(calls[2], "--payload-g") == 400
+    assert flag(calls[0], "--command-noise-tau-s") == 0.0
+    table2.ensure_dataset(tmp_path / "d", 3, 0, 1, "32x48", command_noise_tau_s=0.5)
+    assert flag(calls[3], "--command-noise-tau-s") == 0.5
 
 
 def test_table2_resumes_a_recording_with_its_expert_settings(tmp_path: Path,

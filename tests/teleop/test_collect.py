@@ -162,6 +162,65 @@ def test_the_load_tare_is_recorded_with_each_episodes_identified_load_and_kept_o
     assert "for the scripted expert only" in capsys.readouterr().err
 
 
+def test_dart_as_a_first_order_process_is_recorded_and_kept_on_resume(tmp_path, capsys):
+    """--command-noise-tau-s: kept in the record (absent for white DART); a resume without it is refused, out of range
+    or with teleop: one line."""
+    from filic.data.collection import load_collection, recorded_command_noise_tau
+
+    root = tmp_path / "ou"
+    args = ["collect", "--episodes", "1", "--workers", "1", "--image-size", "32x48", "--out", str(root),
+            "--command-noise-mm", "1.5"]
+    assert main([*args, "--command-noise-tau-s", "0.5"]) == 0
+    assert recorded_command_noise_tau(load_collection(root)) == 0.5
+    capsys.readouterr()
+    assert main([*args[:2], "2", *args[3:]]) == 2
+    assert "recorded with --command-noise-tau-s 0.5, not 0" in capsys.readouterr().err
+    assert main([*args[:-3], str(tmp_path / "x"), "--command-noise-tau-s", "11"]) == 2
+    assert "--command-noise-tau-s must be between 0 and 10 s" in capsys.readouterr().err
+    assert main(["collect", "--out", str(tmp_path / "y"), "--teleop", "keyboard", "--command-noise-tau-s", "1"]) == 2
+    assert "for the scripted expert only" in capsys.readouterr().err
+
+
+def _dart_offsets(env, tau: float):
+    """The executed command minus the expert's (m, world), per tick of one DART episode (seed 3, 1.5 mm)."""
+    import numpy as np
+
+    from filic.teleop.collect import play_expert_episode
+
+    commanded: list = []
+    executed: list = []
+    step = env.step
+
+    def spy(action):
+        executed.append(np.asarray(action, dtype=float).copy())
+        return step(action)
+
+    env.step = spy
+    try:
+        obs, _ = env.reset(seed=3)
+        play_expert_episode(env, obs, 3, True, 0.0015, lambda o, a: commanded.append(np.asarray(a).copy()),
+                            command_noise_tau_s=tau)
+    finally:
+        env.step = step
+    return np.asarray(executed) - np.asarray(commanded)
+
+
+def test_dart_with_a_time_constant_wanders_and_without_one_draws_anew_each_tick() -> None:
+    """play_expert_episode's executed command minus the expert's: lag-1 correlation about exp(-0.04 / tau) with a
+    time constant, about 0 without; the same std either way (1.5 mm per axis)."""
+    import numpy as np
+
+    from filic.sim.env import EnvConfig, PegInHoleEnv
+
+    env = PegInHoleEnv(EnvConfig(render=False))
+    for tau in (0.0, 0.5):
+        d = _dart_offsets(env, tau)
+        lag1 = np.mean([np.corrcoef(d[:-1, k], d[1:, k])[0, 1] for k in range(3)])
+        expected = np.exp(-0.04 / tau) if tau else 0.0
+        assert abs(lag1 - expected) < 0.2 and 0.0008 < d.std() < 0.0025, (tau, lag1, d.std())
+    env.close()
+
+
 def test_the_load_feed_forward_and_the_hold_before_the_tare_are_recorded_and_kept_on_resume(tmp_path, capsys):
     """--load-feedforward (with --tare-load) and --tare-settle-s: kept in the record, which the next stages read
     (LoopProtocol); a resume without them is refused; out of range or without the load tare: one line."""

@@ -70,6 +70,12 @@ def recorded_expert_version(record: dict[str, Any]) -> int:
     return int(record.get("expert_version", 1))
 
 
+def recorded_command_noise_tau(record: dict[str, Any]) -> float:
+    """The time constant (s) of a recording's DART noise (``filic collect --command-noise-tau-s``); 0 (a new draw
+    each tick) for those from before the setting."""
+    return float(record.get("command_noise_tau_s") or 0.0)
+
+
 def early_touch_cue(record: dict[str, Any]) -> bool:
     """Whether a recording's touch events came from the version-1 expert under DART noise, whose force-only cue
     fired in the air, up to a second before the peg touched (``filic experiment estimators``)."""
@@ -78,22 +84,27 @@ def early_touch_cue(record: dict[str, Any]) -> bool:
 
 def check_protocol_flags(command_noise_mm: float | None, friction_compensation: float | None,
                          block_height_mm: float | None = None, payload_g: float | None = None,
-                         tare_settle_s: float | None = None) -> None:
+                         tare_settle_s: float | None = None, command_noise_tau_s: float | None = None) -> None:
     """FilicError on a ``--command-noise-mm`` outside 0..10 mm, or a loop-protocol flag out of its range
     (``filic.data.protocol.LoopProtocol``: ``--friction-compensation`` 0..1, ``--block-height-mm`` 0..10 mm,
-    ``--payload-g`` 0..1000 g, ``--tare-settle-s`` 0..10 s), the recording-protocol flags of ``filic collect`` and the
+    ``--payload-g`` 0..1000 g, ``--tare-settle-s`` 0..10 s) or a ``--command-noise-tau-s`` outside 0..10 s, the
+    recording-protocol flags of ``filic collect`` and the
     experiments that record (None: not given)."""
     if command_noise_mm is not None and not 0.0 <= command_noise_mm <= 10.0:
         raise FilicError("--command-noise-mm must be between 0 and 10 mm")
+    if command_noise_tau_s is not None and not 0.0 <= command_noise_tau_s <= 10.0:
+        raise FilicError("--command-noise-tau-s must be between 0 and 10 s")
     LoopProtocol(friction_compensation=friction_compensation or 0.0, block_height_m=(block_height_mm or 0.0) / 1000,
                  payload_kg=(payload_g or 0.0) / 1000, tare_settle_s=tare_settle_s)
 
 
 def check_protocol(root: Path, record: dict[str, Any], loop: LoopProtocol | Mapping[str, Any],
                    command_noise_m: float | None = None, expert_version: int | None = None,
-                   expert_search: str | None = None, expert_overrides: dict[str, Any] | None = None) -> None:
+                   expert_search: str | None = None, expert_overrides: dict[str, Any] | None = None,
+                   command_noise_tau_s: float | None = None) -> None:
     """FilicError when the recording ``record`` describes (one with attempts) was made with another loop protocol
-    than ``loop`` (a whole ``LoopProtocol``, or the fields given, field: value), or another DART command noise (m),
+    than ``loop`` (a whole ``LoopProtocol``, or the fields given, field: value), or another DART command noise (m,
+    and its time constant, s),
     scripted-expert version, expert search or expert settings (``--expert-set``) than given; None does not check
     that setting."""
     if not record.get("attempts"):
@@ -103,6 +114,10 @@ def check_protocol(root: Path, record: dict[str, Any], loop: LoopProtocol | Mapp
     if command_noise_m is not None and had_noise != command_noise_m:
         raise FilicError(f"{root} was recorded with --command-noise-mm {1000 * had_noise:g}, not "
                          f"{1000 * command_noise_m:g}{again}")
+    had_tau = recorded_command_noise_tau(record)
+    if command_noise_tau_s is not None and had_tau != command_noise_tau_s:
+        raise FilicError(f"{root} was recorded with --command-noise-tau-s {had_tau:g}, not {command_noise_tau_s:g}"
+                         f"{again}")
     difference = LoopProtocol.of(record).mismatch(loop)
     if difference is not None:
         raise FilicError(f"{root} was recorded {difference}{again}")

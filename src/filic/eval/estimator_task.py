@@ -56,6 +56,7 @@ class EpisodeJob:
     friction_compensation: float
     estimator: str
     profile: str
+    command_noise_tau_s: float = 0.0  # DART's time constant (play_expert_episode); 0: a new draw each tick
 
 
 _ENV: Any = None
@@ -97,7 +98,8 @@ def run_episode(job: EpisodeJob) -> dict[str, Any]:
     loop.tick_listeners.append(log)
     action_ticks: list[int] = []  # host ticks logged when each expert action was decided
     success, _, expert = play_expert_episode(env, obs, job.seed, job.corrective, job.command_noise_m,
-                                             lambda o, a: action_ticks.append(len(truth)))
+                                             lambda o, a: action_ticks.append(len(truth)),
+                                             command_noise_tau_s=job.command_noise_tau_s)
     truth_arr = np.asarray(truth)
     touch = next((step for name, step in expert.events if name == "touch"), None)
     return {"index": job.index, "success": success, "corrective": job.corrective, "truth": truth_arr,
@@ -201,12 +203,13 @@ def _plot(out: Path, results: list[dict[str, Any]], figures: dict[str, dict[str,
 
 
 def run_experiment(out: Path, episodes: int, seed: int, workers: int, command_noise_mm: float,
-                   friction_compensation: float, estimator: str, profile: str = "default") -> dict[str, Any]:
+                   friction_compensation: float, estimator: str, profile: str = "default",
+                   command_noise_tau_s: float = 0.0) -> dict[str, Any]:
     from filic.teleop.collect import corrective_attempt, pool_results
 
     t0 = time.perf_counter()
     jobs = [EpisodeJob(i, seed + i, corrective_attempt(i), command_noise_mm / 1000, friction_compensation, estimator,
-                       profile) for i in range(episodes)]
+                       profile, command_noise_tau_s) for i in range(episodes)]
     results = list(progress(pool_results(run_episode, jobs, workers), desc="episodes", total=len(jobs)))
     truth = np.concatenate([r["truth"] for r in results])
     figures = {name: force_figures(truth, np.concatenate([r["estimates"][name] for r in results]))
@@ -214,6 +217,7 @@ def run_experiment(out: Path, episodes: int, seed: int, workers: int, command_no
     true_norm = np.linalg.norm(truth, axis=1)
     metrics = {
         "episodes": episodes, "seed": seed, "profile": profile, "command_noise_mm": command_noise_mm,
+        "command_noise_tau_s": command_noise_tau_s,
         "friction_compensation": friction_compensation, "loop_estimator": estimator,
         "expert_successes": sum(r["success"] for r in results),
         "host_ticks": len(truth), "free_air_ticks": int(np.sum(true_norm < FREE_AIR_N)),
@@ -240,6 +244,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--command-noise-mm", type=float, default=1.5, metavar="MM",
                         help="DART noise on the executed command (filic collect --command-noise-mm; 0: none)")
+    parser.add_argument("--command-noise-tau-s", type=float, default=0.0, metavar="S",
+                        help="DART noise as a first-order process of this time constant (s), the same std: the "
+                        "command wanders instead of jumping every tick (beyond DART; default 0: a new draw each tick)")
     parser.add_argument("--friction-compensation", type=float, default=1.0, metavar="C",
                         help="the inner loop's Coulomb feed-forward (filic collect --friction-compensation)")
     parser.add_argument("--estimator", default="inverse_dynamics", choices=METHODS,
@@ -249,10 +256,12 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1 or args.workers < 1:
         raise FilicError("--episodes and --workers must be at least 1")
+    if not 0.0 <= args.command_noise_tau_s <= 10.0:
+        raise FilicError("--command-noise-tau-s must be between 0 and 10 s")
     check_protocol_flags(args.command_noise_mm, args.friction_compensation)
     out = prepare_out(args.out)
     m = run_experiment(out, args.episodes, args.seed, args.workers, args.command_noise_mm, args.friction_compensation,
-                       args.estimator, args.profile)
+                       args.estimator, args.profile, args.command_noise_tau_s)
     best = m["variants"][m["best_auc"]]
     base = m["variants"][f"{args.estimator}+cal"]
     touch = m["expert_touch"]

@@ -44,6 +44,7 @@ from filic.data.collection import (
     collection_path,
     early_touch_cue,
     load_collection,
+    recorded_command_noise_tau,
     recorded_expert_overrides,
     recorded_expert_search,
 )
@@ -89,16 +90,17 @@ def default_train_jobs(trainings: int) -> int:
 
 def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_size: str,
                    command_noise_mm: float | None = None, expert_search: str | None = None,
-                   loop: Mapping[str, Any] | None = None) -> dict[str, Any]:
+                   loop: Mapping[str, Any] | None = None,
+                   command_noise_tau_s: float | None = None) -> dict[str, Any]:
     """Collect (or resume collecting) ``episodes`` expert demonstrations into ``root``.
 
-    ``command_noise_mm`` (DART), ``expert_search`` and ``loop`` (``filic.data.protocol.LoopProtocol`` field: value,
-    the inner loop, estimator and task draws) are ``filic collect``'s recording protocol; None (or a field not in
-    ``loop``, or None there) takes a recording as it was made and records a new one with
-    ``DEFAULT_COMMAND_NOISE_MM``, the direct search and ``LoopProtocol``'s defaults but ``DEFAULT_ESTIMATOR`` and
-    ``DEFAULT_FRICTION_COMPENSATION``. A recording made with other settings than those given is a FilicError, never
-    silently reused or extended. A dataset FILIC did not record (episodes, no FILIC record) is used as it is: never
-    appended to."""
+    ``command_noise_mm`` (DART) and ``command_noise_tau_s`` (its time constant), ``expert_search`` and ``loop``
+    (``filic.data.protocol.LoopProtocol`` field: value, the inner loop, estimator and task draws) are ``filic
+    collect``'s recording protocol; None (or a field not in ``loop``, or None there) takes a recording as it was made
+    and records a new one with ``DEFAULT_COMMAND_NOISE_MM`` drawn anew each tick, the direct search and
+    ``LoopProtocol``'s defaults but ``DEFAULT_ESTIMATOR`` and ``DEFAULT_FRICTION_COMPENSATION``. A recording made
+    with other settings than those given is a FilicError, never silently reused or extended. A dataset FILIC did not
+    record (episodes, no FILIC record) is used as it is: never appended to."""
     from filic.teleop.collect import main as collect_main
 
     if not collection_path(root).exists() and (root / "meta" / "info.json").exists():
@@ -110,13 +112,14 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
     record = load_collection(root)
     given = dict(loop or {})
     check_protocol(root, record, given, None if command_noise_mm is None else command_noise_mm / 1000,
-                   expert_search=expert_search)
+                   expert_search=expert_search, command_noise_tau_s=command_noise_tau_s)
     expert_set: list[str] = []
     protocol = LoopProtocol(estimator=DEFAULT_ESTIMATOR,
                             friction_compensation=DEFAULT_FRICTION_COMPENSATION).replace(**given)
     if record.get("attempts"):  # a resumed recording goes on as it was made
         expert_set = [f"--expert-set={k}={json.dumps(v)}" for k, v in recorded_expert_overrides(record).items()]
         command_noise_mm = 1000 * float(record.get("command_noise_m") or 0.0)
+        command_noise_tau_s = recorded_command_noise_tau(record)
         protocol = LoopProtocol.of(record)
         expert_search = recorded_expert_search(record)
     noise = DEFAULT_COMMAND_NOISE_MM if command_noise_mm is None else command_noise_mm
@@ -124,6 +127,7 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
         return record
     collect_main(["--episodes", str(episodes), "--out", str(root), "--seed", str(seed), "--workers", str(workers),
                   "--image-size", image_size, "--command-noise-mm", f"{noise:g}",
+                  "--command-noise-tau-s", f"{command_noise_tau_s or 0.0:g}",
                   "--expert-search", expert_search or "direct", *protocol.collect_args(), *expert_set])
     return load_collection(root)
 
@@ -727,7 +731,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                train_jobs: int | None = None, train_threads: int | None = None,
                contact_search_mm: float = 0.0, expert_search: str | None = None,
                policy_set: tuple[str, ...] = (), latent: str = "zero", eval_device: str = "cpu",
-               clock_held: bool = True) -> dict[str, Any]:
+               clock_held: bool = True, command_noise_tau_s: float | None = None) -> dict[str, Any]:
     t0 = time.perf_counter()
     previous = _previous_invocations(out / "metrics.json")
     _check_policy_set(out, policy_set)
@@ -741,7 +745,7 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
 
     data_root = dataset if dataset is not None else out / "dataset"
     collection = timed("collect", ensure_dataset, data_root, demos, seed, workers, image_size, command_noise_mm,
-                       expert_search, loop)
+                       expert_search, loop, command_noise_tau_s)
     specs = [(v + seed_suffix(k), v, seed + k) for k in range(seeds) for v in VARIANTS]
     jobs = default_train_jobs(len(specs)) if train_jobs is None else min(train_jobs, len(specs))
     if jobs > 1 and train_threads is None:
@@ -899,6 +903,9 @@ def recording_note(collection: dict[str, Any]) -> str:
     noise = float(collection.get("command_noise_m") or 0.0)
     loop = LoopProtocol.of(collection)
     note = f"; DART: executed with {1000 * noise:g} mm command noise" if noise else ""
+    tau = recorded_command_noise_tau(collection)
+    if noise and tau:
+        note += f" (a first-order process of time constant {tau:g} s, beyond DART)"
     if loop.friction_compensation:
         note += f"; inner loop with {loop.friction_compensation:g} x the identified Coulomb friction fed forward"
     if loop.estimator != "inverse_dynamics":  # the paper's eq. 6
@@ -1016,6 +1023,10 @@ def main(argv: list[str]) -> int:
                         help="record with the estimator's load tare at the tool (filic collect --tare-load; the "
                              "policies run with the recording's; default: a given or finished recording's own, off "
                              "for a new one)")
+    parser.add_argument("--command-noise-tau-s", type=float, default=None, metavar="S",
+                        help="record with DART's noise a first-order process of this time constant (filic collect "
+                             "--command-noise-tau-s; default: a given or finished recording's own, 0 for a new one: a "
+                             "new draw each tick)")
     parser.add_argument("--load-feedforward", action="store_true", default=None,
                         help="with --tare-load: record with the identified load's gravity fed forward (filic collect "
                              "--load-feedforward; the policies run with the recording's; default: a given or finished "
@@ -1056,7 +1067,7 @@ def main(argv: list[str]) -> int:
                                                                   and args.train_threads < 1):
         raise FilicError("--train-jobs and --train-threads must be at least 1")
     check_protocol_flags(args.command_noise_mm, args.friction_compensation, args.block_height_mm, args.payload_g,
-                         args.tare_settle_s)
+                         args.tare_settle_s, args.command_noise_tau_s)
     loop = {"estimator": args.estimator, "friction_compensation": args.friction_compensation,
             "block_height_m": None if args.block_height_mm is None else args.block_height_mm / 1000,
             "payload_kg": None if args.payload_g is None else args.payload_g / 1000,
@@ -1078,7 +1089,7 @@ def main(argv: list[str]) -> int:
                    Path(args.dataset) if args.dataset else None, image_size, not args.no_ensemble_eval,
                    args.seeds, args.dagger_episodes, args.action_steps, args.command_noise_mm, loop,
                    args.train_jobs, args.train_threads, args.contact_search_mm, args.expert_search, tuple(args.set),
-                   args.latent, eval_device, not args.no_clock_held_eval)
+                   args.latent, eval_device, not args.no_clock_held_eval, args.command_noise_tau_s)
     after = ""
     if m["with_clock_held"]:
         after += f"; clock held at {m['with_clock_held']['clock_limit_s']:.2f} s " + ", ".join(

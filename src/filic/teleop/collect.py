@@ -83,6 +83,7 @@ class CollectJob:
     command_noise_m: float = 0.0
     expert_search: str = "direct"
     expert_overrides: dict[str, Any] | None = None  # filic collect --expert-set (ExpertConfig field: value)
+    command_noise_tau_s: float = 0.0  # DART's time constant (play_expert_episode); 0: a new draw each tick
 
 
 _ENV: Any = None
@@ -98,6 +99,9 @@ def _worker_env(job: CollectJob) -> Any:
     return _ENV
 
 
+POLICY_TICK_S = 0.04  # one expert command per 25 Hz tick (s)
+
+
 def corrective_attempt(attempt: int) -> bool:
     """Two attempts in three demonstrate force-guided corrections (the paper's mix), the rest go straight in."""
     return attempt % 3 != 0
@@ -106,9 +110,12 @@ def corrective_attempt(attempt: int) -> bool:
 def play_expert_episode(env: Any, obs: dict[str, Any], seed: int, corrective: bool, command_noise_m: float,
                         on_action: Callable[[dict[str, Any], np.ndarray], None] | None = None,
                         expert_search: str = "direct",
-                        expert_overrides: dict[str, Any] | None = None) -> tuple[bool, dict[str, Any], Any]:
+                        expert_overrides: dict[str, Any] | None = None,
+                        command_noise_tau_s: float = 0.0) -> tuple[bool, dict[str, Any], Any]:
     """The scripted expert's episode as ``filic collect`` records it, from ``env`` just reset to ``seed`` (first
-    observation ``obs``): DART noise of std ``command_noise_m`` (m, per axis) on the executed command;
+    observation ``obs``): DART noise of std ``command_noise_m`` (m, per axis) on the executed command, a new draw
+    each policy tick, or with ``command_noise_tau_s`` > 0 a first-order (Ornstein-Uhlenbeck) process of that time
+    constant (s) and the same std, so that the command wanders instead of jumping every tick;
     ``on_action(obs, action)`` sees each observation with the expert's command before it is executed;
     ``expert_search`` is ``ExpertConfig.search``, ``expert_overrides`` its other settings changed (``filic collect
     --expert-set``). Returns (success, the last step's info, the expert)."""
@@ -117,12 +124,16 @@ def play_expert_episode(env: Any, obs: dict[str, Any], seed: int, corrective: bo
     expert = ScriptedExpert(env.task, corrective, np.random.default_rng(seed + 7_919),
                             expert_config(expert_search, expert_overrides))
     noise = np.random.default_rng(seed + 104_729)
+    keep = float(np.exp(-POLICY_TICK_S / command_noise_tau_s)) if command_noise_tau_s > 0 else 0.0
+    offset = noise.normal(0.0, command_noise_m, 3) if command_noise_m > 0 else np.zeros(3)
     info: dict[str, Any] = {"hole_xy": env.task.hole_xy.copy()}
-    for _ in range(env.cfg.task.max_steps):
+    for tick in range(env.cfg.task.max_steps):
         action = expert.act(obs["observation.state"], obs["observation.wrench"])
         if on_action is not None:
             on_action(obs, action)
-        executed = action + noise.normal(0.0, command_noise_m, 3) if command_noise_m > 0 else action
+        if command_noise_m > 0 and tick > 0:  # the first tick's draw is the stationary one above
+            offset = keep * offset + np.sqrt(1.0 - keep * keep) * noise.normal(0.0, command_noise_m, 3)
+        executed = action + offset if command_noise_m > 0 else action
         obs, _, terminated, truncated, info = env.step(executed)
         if terminated or truncated:
             return bool(info["success"]), info, expert
@@ -136,7 +147,7 @@ def run_expert_attempt(job: CollectJob) -> dict[str, Any]:
     frames: list[dict[str, Any]] = []
     success, info, expert = play_expert_episode(env, obs, job.seed, job.corrective, job.command_noise_m,
                                                 lambda o, a: frames.append(recorded_frame(o, a)), job.expert_search,
-                                                job.expert_overrides)
+                                                job.expert_overrides, job.command_noise_tau_s)
     return {
         "attempt": job.attempt,
         "success": success,
@@ -216,7 +227,8 @@ def open_writer(root: Path, image_hw: tuple[int, int], video: str | None) -> LeR
 def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_hw: tuple[int, int],
                      profile: str, loop: LoopProtocol, max_attempt_factor: float = 1.5,
                      video: str | None = None, command_noise_m: float = 0.0, expert_search: str = "direct",
-                     expert_overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+                     expert_overrides: dict[str, Any] | None = None,
+                     command_noise_tau_s: float = 0.0) -> dict[str, Any]:
     """Record ``episodes`` successful expert demonstrations into ``root`` (resuming if it exists).
 
     ``loop``: the environment's inner loop, estimator and task draws (``filic.data.protocol.LoopProtocol``), kept in
@@ -225,6 +237,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     ``command_noise_m`` > 0: DART (Laskey et al. 2017). The robot executes the expert's command plus Gaussian
     noise of this std (m, per axis, per tick, world frame); the recorded ``action`` stays the expert's command.
     The joint torque then shows the lead of a command that is not the label, so a policy cannot just copy it.
+    ``command_noise_tau_s`` > 0: that noise a first-order process of this time constant (s), kept in the record.
     ``expert_search``: how the expert searches on the face (``filic.teleop.expert.EXPERT_SEARCHES``), kept in the
     record. ``expert_overrides``: scripted-expert settings changed from ``ExpertConfig``'s defaults (field: value,
     ``--expert-set``), kept in the record."""
@@ -241,10 +254,12 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
     _check_camera_model(root, record, supersample, fovy)
     record["attempts"] = [a for a in record["attempts"] if a["saved"] is False or a["episode"] < writer.num_episodes]
     previous_seconds = float(record.get("seconds") or 0.0)
-    check_protocol(root, record, loop, command_noise_m, EXPERT_VERSION, expert_search, overrides)
+    check_protocol(root, record, loop, command_noise_m, EXPERT_VERSION, expert_search, overrides, command_noise_tau_s)
     record.update(task="peg_in_hole", seed=seed, profile=profile, image_hw=list(image_hw),
                   camera_supersample=supersample, wrist_fovy_deg=fovy, video=writer.video_quality,
                   command_noise_m=command_noise_m, expert_version=EXPERT_VERSION, **loop.to_record())
+    if command_noise_tau_s:  # absent: a new draw each tick (records from before the setting read the same)
+        record["command_noise_tau_s"] = command_noise_tau_s
     if expert_search != "direct":  # absent: the direct search (records from before the setting read the same)
         record["expert_search"] = expert_search
     if overrides:  # absent: ExpertConfig's defaults (records from before the setting read the same)
@@ -256,7 +271,7 @@ def collect_scripted(root: Path, episodes: int, seed: int, workers: int, image_h
         writer.finalize()
         return record
     jobs = [CollectJob(a, seed + a, corrective_attempt(a), image_hw, profile, loop, command_noise_m, expert_search,
-                       overrides or None)
+                       overrides or None, command_noise_tau_s)
             for a in range(next_attempt, max_attempts)]
     bar = progress(range(remaining), desc="collect", total=remaining)
     bar_iter = iter(bar)
@@ -404,6 +419,11 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--command-noise-mm", type=float, default=0.0,
                         help="DART: execute the expert's command plus Gaussian noise of this std (mm, per axis and "
                         "tick); the recorded action stays the expert's command (scripted expert only)")
+    parser.add_argument("--command-noise-tau-s", type=float, default=0.0, metavar="S",
+                        help="DART's noise as a first-order process of this time constant (s), the same std: the "
+                        "executed command wanders off the expert's instead of jumping every tick, and the quasi-static "
+                        "estimate reads less of the arm's inertia as force (beyond DART; default 0: a new draw each "
+                        "tick; scripted expert only)")
     parser.add_argument("--friction-compensation", type=float, default=0.0, metavar="C",
                         help="inner-loop Coulomb feed-forward, fraction 0..1 of the identified friction level "
                         "(default 0: the paper's law); training and evaluation then run the loop the same way")
@@ -450,13 +470,13 @@ def main(argv: list[str]) -> int:
     if args.episodes < 1:
         raise FilicError("--episodes must be at least 1")
     check_protocol_flags(args.command_noise_mm, args.friction_compensation, args.block_height_mm, args.payload_g,
-                         args.tare_settle_s)
+                         args.tare_settle_s, args.command_noise_tau_s)
     if (args.command_noise_mm or args.block_height_mm or args.payload_g or args.expert_search != "direct"
             or args.decouple_compliance or args.expert_set or args.tare_load or args.load_feedforward
-            or args.tare_settle_s is not None) and args.teleop:
-        raise FilicError("--command-noise-mm, --block-height-mm, --payload-g, --expert-search, --expert-set, "
-                         "--decouple-compliance, --tare-load, --load-feedforward and --tare-settle-s are for the "
-                         "scripted expert only")
+            or args.tare_settle_s is not None or args.command_noise_tau_s) and args.teleop:
+        raise FilicError("--command-noise-mm, --command-noise-tau-s, --block-height-mm, --payload-g, --expert-search, "
+                         "--expert-set, --decouple-compliance, --tare-load, --load-feedforward and --tare-settle-s are "
+                         "for the scripted expert only")
     from filic.settings import parse_set
     from filic.teleop.expert import expert_config
 
@@ -483,7 +503,8 @@ def main(argv: list[str]) -> int:
                             block_height_m=args.block_height_mm / 1000, payload_kg=args.payload_g / 1000)
         record = collect_scripted(root, args.episodes, args.seed, args.workers, image_hw, args.profile, loop,
                                   video=args.video, command_noise_m=args.command_noise_mm / 1000,
-                                  expert_search=args.expert_search, expert_overrides=expert_overrides)
+                                  expert_search=args.expert_search, expert_overrides=expert_overrides,
+                                  command_noise_tau_s=args.command_noise_tau_s)
     size_mb = sum(p.stat().st_size for p in root.rglob("*") if p.is_file() and ".cache" not in p.parts) / 1e6
     record["dataset_size_mb"] = size_mb
     write_json(collection_path(root), record)
