@@ -182,6 +182,11 @@ def test_report_header_says_when_the_demonstrations_were_recorded_with_dart():
 
     dart = {"command_noise_m": 0.0015, "expert_version": 2}
     assert recording_note(dart) == "; DART: executed with 1.5 mm command noise"
+    assert recording_note({**dart, "command_noise_tau_s": 0.5}) == (
+        "; DART: executed with 1.5 mm command noise (a first-order process of time constant 0.5 s, beyond DART)")
+    assert recording_note({"tare_load": True, "load_feedforward": True, "tare_settle_s": 0.5}).endswith(
+        "; the inner loop also holds the identified load (its gravity fed forward; beyond the paper); the start pose "
+        "held 0.5 s before the tare")
     assert recording_note({"command_noise_m": 0.0015}).endswith("; scripted expert version 1 (its force-only touch "
                                                                "cue fired in the air under DART)")
     assert recording_note({"episodes": 150}) == "" and recording_note({"command_noise_m": 0.0}) == ""
