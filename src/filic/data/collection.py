@@ -88,8 +88,7 @@ def check_protocol_flags(command_noise_mm: float | None, friction_compensation: 
     """FilicError on a ``--command-noise-mm`` outside 0..10 mm, or a loop-protocol flag out of its range
     (``filic.data.protocol.LoopProtocol``: ``--friction-compensation`` 0..1, ``--block-height-mm`` 0..10 mm,
     ``--payload-g`` 0..1000 g, ``--tare-settle-s`` 0..10 s) or a ``--command-noise-tau-s`` outside 0..10 s, the
-    recording-protocol flags of ``filic collect`` and the
-    experiments that record (None: not given)."""
+    recording-protocol flags of ``filic collect`` and the experiments that record (None: not given)."""
     if command_noise_mm is not None and not 0.0 <= command_noise_mm <= 10.0:
         raise FilicError("--command-noise-mm must be between 0 and 10 mm")
     if command_noise_tau_s is not None and not 0.0 <= command_noise_tau_s <= 10.0:
@@ -104,9 +103,8 @@ def check_protocol(root: Path, record: dict[str, Any], loop: LoopProtocol | Mapp
                    command_noise_tau_s: float | None = None) -> None:
     """FilicError when the recording ``record`` describes (one with attempts) was made with another loop protocol
     than ``loop`` (a whole ``LoopProtocol``, or the fields given, field: value), or another DART command noise (m,
-    and its time constant, s),
-    scripted-expert version, expert search or expert settings (``--expert-set``) than given; None does not check
-    that setting."""
+    and its time constant, s), scripted-expert version, expert search or expert settings (``--expert-set``) than
+    given; None does not check that setting."""
     if not record.get("attempts"):
         return
     again = ": pass the same to resume or reuse it, or use another folder"

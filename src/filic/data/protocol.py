@@ -11,7 +11,7 @@ A key absent from a record reads as the field's default, which is what recording
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any
 
@@ -112,11 +112,10 @@ class LoopProtocol:
                 return _difference_words(name, had, value)
         return None
 
-    def differences(self, other: LoopProtocol, names: Iterable[str] | None = None) -> list[str]:
-        """Every field (of ``names``; default all) where ``other`` differs from this one, in words."""
-        chosen = [f.name for f in fields(self)] if names is None else list(names)
-        return [_difference_words(n, getattr(self, n), getattr(other, n)) for n in chosen
-                if getattr(self, n) != getattr(other, n)]
+    def differences(self, other: LoopProtocol) -> list[str]:
+        """Every field where ``other`` differs from this one, in words."""
+        return [_difference_words(f.name, getattr(self, f.name), getattr(other, f.name)) for f in fields(self)
+                if getattr(self, f.name) != getattr(other, f.name)]
 
 
 _FLAGS = {"estimator": "--estimator", "friction_compensation": "--friction-compensation",

@@ -26,9 +26,7 @@ from filic.estimation.offline import OfflineEstimator
 from filic.estimation.pinv import SIGMA_MIN
 from filic.estimation.twin import DigitalTwin
 from filic.outputs import prepare_out, summary, write_metrics
-from filic.robots.config import RobotConfig
-
-LOAD_BODY = "tool"  # the robot file's tool body, at whose centre of mass `--tare-load` puts the load (sim.env)
+from filic.robots.config import TOOL_BODY, RobotConfig
 
 
 class NaiveEstimator:
@@ -92,7 +90,7 @@ def run_bench(
     near = [(robot.home_q_rad + rng.uniform(-0.3, 0.3, n), v, tau) for _, v, tau in samples]
     near_us = _time_per_call(fast.update_arrays, near, repeats)
     loaded = InverseDynamicsEstimator(DigitalTwin(robot))  # with a load tare (--tare-load): its gravity each call
-    loaded.track_load(LOAD_BODY)
+    loaded.track_load(TOOL_BODY)
     loaded.load_kg = 0.5
     loaded_us = _time_per_call(loaded.update_arrays, samples, repeats)
     offline = OfflineEstimator(robot)

@@ -256,9 +256,8 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1 or args.workers < 1:
         raise FilicError("--episodes and --workers must be at least 1")
-    if not 0.0 <= args.command_noise_tau_s <= 10.0:
-        raise FilicError("--command-noise-tau-s must be between 0 and 10 s")
-    check_protocol_flags(args.command_noise_mm, args.friction_compensation)
+    check_protocol_flags(args.command_noise_mm, args.friction_compensation,
+                         command_noise_tau_s=args.command_noise_tau_s)
     out = prepare_out(args.out)
     m = run_experiment(out, args.episodes, args.seed, args.workers, args.command_noise_mm, args.friction_compensation,
                        args.estimator, args.profile, args.command_noise_tau_s)

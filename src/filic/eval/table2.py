@@ -114,14 +114,15 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
     check_protocol(root, record, given, None if command_noise_mm is None else command_noise_mm / 1000,
                    expert_search=expert_search, command_noise_tau_s=command_noise_tau_s)
     expert_set: list[str] = []
-    protocol = LoopProtocol(estimator=DEFAULT_ESTIMATOR,
-                            friction_compensation=DEFAULT_FRICTION_COMPENSATION).replace(**given)
     if record.get("attempts"):  # a resumed recording goes on as it was made
         expert_set = [f"--expert-set={k}={json.dumps(v)}" for k, v in recorded_expert_overrides(record).items()]
         command_noise_mm = 1000 * float(record.get("command_noise_m") or 0.0)
         command_noise_tau_s = recorded_command_noise_tau(record)
         protocol = LoopProtocol.of(record)
         expert_search = recorded_expert_search(record)
+    else:
+        protocol = LoopProtocol(estimator=DEFAULT_ESTIMATOR,
+                                friction_compensation=DEFAULT_FRICTION_COMPENSATION).replace(**given)
     noise = DEFAULT_COMMAND_NOISE_MM if command_noise_mm is None else command_noise_mm
     if record.get("episodes", 0) >= episodes:
         return record

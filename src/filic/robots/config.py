@@ -17,6 +17,7 @@ import numpy as np
 from filic.errors import FilicError
 
 CONFIG_DIR = Path(__file__).parent / "configs"
+TOOL_BODY = "tool"  # the robot files' body at the flange that carries the tool (and a payload, and the load tare)
 
 
 @dataclass(frozen=True)

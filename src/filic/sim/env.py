@@ -24,7 +24,7 @@ from filic.control.runtime import ControlLoop, LoopConfig, Observation
 from filic.control.targets import CartesianTarget
 from filic.errors import FilicError
 from filic.estimation.calibration import calibrate_plant
-from filic.robots.config import RobotConfig
+from filic.robots.config import TOOL_BODY, RobotConfig
 from filic.sim.cameras import CameraRig
 from filic.sim.plant import Plant
 from filic.sim.tasks.peg_in_hole import PegInHoleConfig, PegInHoleTask, add_peg_in_hole
@@ -117,7 +117,7 @@ class PegInHoleEnv(gym.Env):
                                            friction_compensation=self.cfg.friction_compensation,
                                            estimator_stiction=self.cfg.estimator_stiction,
                                            compliance_decoupling=self.cfg.compliance_decoupling,
-                                           tare_load_body="tool" if self.cfg.tare_load else None,
+                                           tare_load_body=TOOL_BODY if self.cfg.tare_load else None,
                                            settle_ticks=self._settle_ticks(),
                                            load_feedforward=self.cfg.load_feedforward))
         obs = self.loop.start()

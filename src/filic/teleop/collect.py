@@ -99,9 +99,6 @@ def _worker_env(job: CollectJob) -> Any:
     return _ENV
 
 
-POLICY_TICK_S = 0.04  # one expert command per 25 Hz tick (s)
-
-
 def corrective_attempt(attempt: int) -> bool:
     """Two attempts in three demonstrate force-guided corrections (the paper's mix), the rest go straight in."""
     return attempt % 3 != 0
@@ -124,7 +121,8 @@ def play_expert_episode(env: Any, obs: dict[str, Any], seed: int, corrective: bo
     expert = ScriptedExpert(env.task, corrective, np.random.default_rng(seed + 7_919),
                             expert_config(expert_search, expert_overrides))
     noise = np.random.default_rng(seed + 104_729)
-    keep = float(np.exp(-POLICY_TICK_S / command_noise_tau_s)) if command_noise_tau_s > 0 else 0.0
+    tick_s = 1.0 / env.loop.cfg.outer_hz  # one expert command per outer tick
+    keep = float(np.exp(-tick_s / command_noise_tau_s)) if command_noise_tau_s > 0 else 0.0
     offset = noise.normal(0.0, command_noise_m, 3) if command_noise_m > 0 else np.zeros(3)
     info: dict[str, Any] = {"hole_xy": env.task.hole_xy.copy()}
     for tick in range(env.cfg.task.max_steps):

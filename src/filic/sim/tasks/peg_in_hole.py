@@ -25,6 +25,7 @@ import mujoco
 import numpy as np
 
 from filic.errors import FilicError
+from filic.robots.config import TOOL_BODY
 
 PEG_HALF_M = 0.0095
 HOLE_HALF_M = 0.010
@@ -82,9 +83,10 @@ class PegInHoleTask:
             raise FilicError(f"the block height perturbation must be 0..10 mm, got {1000 * cfg.perturb_height_m:g} mm")
         if not 0.0 <= cfg.payload_kg <= 1.0:
             raise FilicError(f"the tool's payload must be 0..1000 g, got {1000 * cfg.payload_kg:g} g")
-        self.tool = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "tool")
+        self.tool = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, TOOL_BODY)
         if cfg.payload_kg > 0 and self.tool < 0:
-            raise FilicError("a payload needs the robot's tool body, named 'tool' in its MJCF; this model has none")
+            raise FilicError(f"a payload needs the robot's tool body, named {TOOL_BODY!r} in its MJCF; this model has "
+                             "none")
         self._tool_mass = float(model.body_mass[self.tool]) if self.tool >= 0 else 0.0
         self._tool_inertia = model.body_inertia[self.tool].copy() if self.tool >= 0 else np.zeros(3)
         self.hole_xy = np.array(cfg.hole_xy_m, dtype=float)
