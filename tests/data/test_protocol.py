@@ -26,23 +26,47 @@ def test_every_setting_survives_the_record_and_reaches_the_environment() -> None
 
     loop = LoopProtocol(estimator="momentum_observer", friction_compensation=1.0, compliance_decoupling=True,
                         tare_load=True, load_feedforward=True, tare_settle_s=0.5, block_height_m=0.005,
-                        payload_kg=1.0)
+                        payload_kg=1.0, hole_range_m=0.03)
     record = json.loads(json.dumps(loop.to_record()))
     assert set(record) == {f.name for f in dataclasses.fields(loop)}
     assert LoopProtocol.of(record) == loop
     cfg = EnvConfig(**loop.env_settings())
     assert (cfg.estimator, cfg.friction_compensation, cfg.compliance_decoupling, cfg.tare_load, cfg.load_feedforward,
             cfg.tare_settle_s) == ("momentum_observer", 1.0, True, True, True, 0.5)
-    assert (cfg.task.perturb_height_m, cfg.task.payload_kg) == (0.005, 1.0)
+    assert (cfg.task.perturb_height_m, cfg.task.payload_kg, cfg.task.perturb_m) == (0.005, 1.0, 0.03)
 
 
 def test_the_collect_flags_record_the_same_protocol() -> None:
     """collect_args: the flags `filic collect` records this protocol with (each flag once, the values as given)."""
-    loop = LoopProtocol(tare_load=True, load_feedforward=True, tare_settle_s=0.25, payload_kg=0.4)
+    loop = LoopProtocol(tare_load=True, load_feedforward=True, tare_settle_s=0.25, payload_kg=0.4, hole_range_m=0.02)
     args = loop.collect_args()
     assert args[args.index("--payload-g") + 1] == "400" and args[args.index("--tare-settle-s") + 1] == "0.25"
+    assert args[args.index("--hole-range-mm") + 1] == "20"
     assert "--tare-load" in args and "--load-feedforward" in args and "--decouple-compliance" not in args
     assert "--tare-settle-s" not in LoopProtocol().collect_args()
+    assert "--hole-range-mm" not in LoopProtocol().collect_args()
+
+
+def test_the_flags_parse_into_the_fields_units_and_check_their_ranges() -> None:
+    """add_loop_flags / loop_flags: one flag per field, mm and g into m and kg; collect's defaults are the fields',
+    an experiment's None ("the recording's own"); a value out of range names its flag."""
+    import argparse
+
+    from filic.data.protocol import add_loop_flags, loop_flags
+
+    collect = argparse.ArgumentParser()
+    add_loop_flags(collect)
+    assert LoopProtocol(**loop_flags(collect.parse_args([]))) == LoopProtocol()
+    given = loop_flags(collect.parse_args(["--hole-range-mm", "30", "--payload-g", "400", "--tare-load"]))
+    assert LoopProtocol(**given) == LoopProtocol(hole_range_m=0.03, payload_kg=0.4, tare_load=True)
+    experiment = argparse.ArgumentParser()
+    add_loop_flags(experiment, {"friction_compensation": 1.0})
+    assert set(loop_flags(experiment.parse_args([])).values()) == {None}
+    assert loop_flags(experiment.parse_args(["--block-height-mm", "5"]))["block_height_m"] == 0.005
+    friction_help = experiment.format_help().split("--friction-compensation C")[-1].split("\n  --")[0]
+    assert "1 for a new one" in " ".join(friction_help.split())
+    with pytest.raises(FilicError, match="--hole-range-mm must be between 0 and 50 mm"):
+        loop_flags(experiment.parse_args(["--hole-range-mm", "60"]))
 
 
 @pytest.mark.parametrize("bad, words", [
@@ -50,6 +74,7 @@ def test_the_collect_flags_record_the_same_protocol() -> None:
     ({"block_height_m": 0.02}, "--block-height-mm must be between 0 and 10 mm"),
     ({"payload_kg": -0.1}, "--payload-g must be between 0 and 1000 g"),
     ({"tare_settle_s": 11.0}, "--tare-settle-s must be between 0 and 10 s"),
+    ({"hole_range_m": 0.06}, "--hole-range-mm must be between 0 and 50 mm"),
     ({"load_feedforward": True}, "--load-feedforward needs --tare-load"),
 ])
 def test_settings_out_of_range_are_refused_in_one_line(bad: dict[str, object], words: str) -> None:

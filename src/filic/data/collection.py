@@ -82,19 +82,14 @@ def early_touch_cue(record: dict[str, Any]) -> bool:
     return float(record.get("command_noise_m") or 0.0) > 0 and recorded_expert_version(record) < 2
 
 
-def check_protocol_flags(command_noise_mm: float | None, friction_compensation: float | None,
-                         block_height_mm: float | None = None, payload_g: float | None = None,
-                         tare_settle_s: float | None = None, command_noise_tau_s: float | None = None) -> None:
-    """FilicError on a ``--command-noise-mm`` outside 0..10 mm, or a loop-protocol flag out of its range
-    (``filic.data.protocol.LoopProtocol``: ``--friction-compensation`` 0..1, ``--block-height-mm`` 0..10 mm,
-    ``--payload-g`` 0..1000 g, ``--tare-settle-s`` 0..10 s) or a ``--command-noise-tau-s`` outside 0..10 s, the
-    recording-protocol flags of ``filic collect`` and the experiments that record (None: not given)."""
+def check_protocol_flags(command_noise_mm: float | None, command_noise_tau_s: float | None = None) -> None:
+    """FilicError on a ``--command-noise-mm`` outside 0..10 mm or a ``--command-noise-tau-s`` outside 0..10 s,
+    DART's flags in ``filic collect`` and the experiments that record (None: not given). The loop protocol's flags
+    are checked by ``filic.data.protocol.loop_flags``."""
     if command_noise_mm is not None and not 0.0 <= command_noise_mm <= 10.0:
         raise FilicError("--command-noise-mm must be between 0 and 10 mm")
     if command_noise_tau_s is not None and not 0.0 <= command_noise_tau_s <= 10.0:
         raise FilicError("--command-noise-tau-s must be between 0 and 10 s")
-    LoopProtocol(friction_compensation=friction_compensation or 0.0, block_height_m=(block_height_mm or 0.0) / 1000,
-                 payload_kg=(payload_g or 0.0) / 1000, tare_settle_s=tare_settle_s)
 
 
 def check_protocol(root: Path, record: dict[str, Any], loop: LoopProtocol | Mapping[str, Any],

@@ -10,6 +10,7 @@ A key absent from a record reads as the field's default, which is what recording
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
@@ -21,6 +22,7 @@ if TYPE_CHECKING:
     from filic.sim.tasks.peg_in_hole import PegInHoleConfig
 
 MAX_TARE_SETTLE_S = 10.0  # the longest hold before the tare a protocol may ask for (s)
+MAX_HOLE_RANGE_M = 0.05  # the widest hole draw a protocol may ask for (m, +- in x and y)
 
 
 @dataclass(frozen=True)
@@ -35,16 +37,10 @@ class LoopProtocol:
     tare_settle_s: float | None = None  # the hold before the tare (s); None: LoopConfig.settle()'s default
     block_height_m: float = 0.0  # the block raised or lowered uniformly within +- this (m) each episode
     payload_kg: float = 0.0  # the tool's payload, uniform in 0..this (kg) each episode; the twin does not know it
+    hole_range_m: float = 0.001  # the hole's centre drawn uniformly within +- this (m) in x and y each episode
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.friction_compensation <= 1.0:
-            raise FilicError("--friction-compensation must be between 0 and 1")
-        if not 0.0 <= self.block_height_m <= 0.010:
-            raise FilicError("--block-height-mm must be between 0 and 10 mm")
-        if not 0.0 <= self.payload_kg <= 1.0:
-            raise FilicError("--payload-g must be between 0 and 1000 g")
-        if self.tare_settle_s is not None and not 0.0 <= self.tare_settle_s <= MAX_TARE_SETTLE_S:
-            raise FilicError(f"--tare-settle-s must be between 0 and {MAX_TARE_SETTLE_S:g} s")
+        check_ranges({f.name: getattr(self, f.name) for f in fields(self)})
         if self.load_feedforward and not self.tare_load:
             raise FilicError("--load-feedforward needs --tare-load: it feeds forward the load the tare identifies")
 
@@ -73,10 +69,11 @@ class LoopProtocol:
         return record
 
     def task(self) -> PegInHoleConfig:
-        """The peg-in-hole settings whose episodes this protocol draws (its block height and tool payload)."""
+        """The peg-in-hole settings whose episodes this protocol draws (its hole, block height and tool payload)."""
         from filic.sim.tasks.peg_in_hole import PegInHoleConfig
 
-        return PegInHoleConfig(perturb_height_m=self.block_height_m, payload_kg=self.payload_kg)
+        return PegInHoleConfig(perturb_m=self.hole_range_m, perturb_height_m=self.block_height_m,
+                               payload_kg=self.payload_kg)
 
     def env_settings(self) -> dict[str, Any]:
         """``filic.sim.env.EnvConfig`` keyword arguments that run this protocol."""
@@ -91,6 +88,8 @@ class LoopProtocol:
                 "--block-height-mm", f"{1000 * self.block_height_m:g}", "--payload-g", f"{1000 * self.payload_kg:g}"]
         args += ["--decouple-compliance"] * self.compliance_decoupling + ["--tare-load"] * self.tare_load
         args += ["--load-feedforward"] * self.load_feedforward
+        if self.hole_range_m != LoopProtocol.hole_range_m:
+            args += ["--hole-range-mm", f"{1000 * self.hole_range_m:g}"]
         return args + ([] if self.tare_settle_s is None else ["--tare-settle-s", f"{self.tare_settle_s:g}"])
 
     def replace(self, **changes: Any) -> LoopProtocol:
@@ -112,29 +111,129 @@ class LoopProtocol:
                 return _difference_words(name, had, value)
         return None
 
+    def scripted_only_flags(self) -> list[str]:
+        """The flags of the fields this protocol sets beyond the estimator and the friction feed-forward, which a
+        teleoperated recording does not run."""
+        return [_FLAGS[f.name].flag for f in fields(self)
+                if f.name not in _TELEOP_FIELDS and getattr(self, f.name) != f.default]
+
     def differences(self, other: LoopProtocol) -> list[str]:
         """Every field where ``other`` differs from this one, in words."""
         return [_difference_words(f.name, getattr(self, f.name), getattr(other, f.name)) for f in fields(self)
                 if getattr(self, f.name) != getattr(other, f.name)]
 
 
-_FLAGS = {"estimator": "--estimator", "friction_compensation": "--friction-compensation",
-          "compliance_decoupling": "--decouple-compliance", "tare_load": "--tare-load",
-          "load_feedforward": "--load-feedforward", "tare_settle_s": "--tare-settle-s",
-          "block_height_m": "--block-height-mm", "payload_kg": "--payload-g"}
+@dataclass(frozen=True)
+class _Flag:
+    """The command-line flag of one protocol field."""
+
+    flag: str
+    help: str  # what it does while recording, for ``filic collect``'s and the experiments' help
+    scale: float = 1.0  # the flag's units per the field's (1000: mm for m, g for kg)
+    low: float = 0.0  # the flag's range, in its units (numbers only)
+    high: float = 1.0
+    unit: str = ""  # the flag's unit, for messages
+
+
+_FLAGS: dict[str, _Flag] = {
+    "estimator": _Flag("--estimator", "the wrench estimator behind the recorded and the policies' observation.wrench"),
+    "friction_compensation": _Flag("--friction-compensation", "the inner loop's Coulomb feed-forward, fraction 0..1 "
+                                   "of the identified friction level (0: the paper's law)"),
+    "compliance_decoupling": _Flag("--decouple-compliance", "the inner loop runs the joint stiffness matrix whose TCP "
+                                   "force-to-translation compliance has no cross terms, so that a press does not push "
+                                   "the tip sideways (beyond the paper; filic.control.impedance.decoupled_stiffness)"),
+    "tare_load": _Flag("--tare-load", "the estimator's tare at each episode's start waits 1 s for the arm to come to "
+                       "rest, then also identifies a point mass at the tool's centre of mass and subtracts its gravity "
+                       "at the present pose afterwards, instead of only a fixed joint-space bias (beyond the paper; "
+                       "for --payload-g)"),
+    "load_feedforward": _Flag("--load-feedforward", "with --tare-load: the inner loop also feeds forward the "
+                              "identified load's gravity torque, so that the arm does not sag under it (beyond the "
+                              "paper; LoopConfig.load_feedforward)"),
+    "tare_settle_s": _Flag("--tare-settle-s", "hold the start pose S seconds (0..10) before the estimator's tare "
+                           "(LoopConfig.settle; its default: 2 host ticks, or 1 s with --tare-load)",
+                           high=MAX_TARE_SETTLE_S, unit="s"),
+    "block_height_m": _Flag("--block-height-mm", "raise or lower the block uniformly within +-MM (0..10) each "
+                            "episode (beyond the paper; 0: its fixed block)", scale=1000.0, high=10.0, unit="mm"),
+    "payload_kg": _Flag("--payload-g", "the tool carries an extra mass drawn uniformly in 0..G grams (0..1000) each "
+                        "episode, as a gripper holds plugs of different weights; the digital twin does not know it, "
+                        "only the estimator's tare removes it from the wrench estimate and the measured joint torques "
+                        "keep it (beyond the paper; 0: the bare peg)", scale=1000.0, high=1000.0, unit="g"),
+    "hole_range_m": _Flag("--hole-range-mm", "draw the hole's centre uniformly within +-MM (0..50) of its nominal "
+                          "place in x and y each episode, so that the arm meets it in more poses (1: a fixed hole "
+                          "within its machining tolerance; wider is beyond the paper)", scale=1000.0,
+                          high=1000 * MAX_HOLE_RANGE_M, unit="mm"),
+}
+_TELEOP_FIELDS = ("estimator", "friction_compensation")  # the fields a teleoperated recording runs too
+_METAVARS = {"friction_compensation": "C", "tare_settle_s": "S", "block_height_m": "MM", "payload_kg": "G",
+             "hole_range_m": "MM"}
+
+
+def check_ranges(values: Mapping[str, Any]) -> None:
+    """FilicError naming the flag of the first protocol field (field: value in the field's units) outside its
+    range; None values are not checked."""
+    for name, value in values.items():
+        flag = _FLAGS[name]
+        if value is None or isinstance(value, (bool, str)):
+            continue
+        if not flag.low <= flag.scale * value <= flag.high:
+            unit = f" {flag.unit}" if flag.unit else ""
+            raise FilicError(f"{flag.flag} must be between {flag.low:g} and {flag.high:g}{unit}")
+
+
+def add_loop_flags(parser: argparse.ArgumentParser, new_recording: Mapping[str, Any] | None = None) -> None:
+    """Add a flag per ``LoopProtocol`` field to ``parser``, in the flag's units (mm, g).
+
+    Without ``new_recording`` (``filic collect``) each flag defaults to the field's default. With it (an
+    experiment that records or takes a recording as it was made) each defaults to None, "the recording's own",
+    and ``new_recording`` gives the fields a new recording takes other than their defaults."""
+    from filic.estimation.estimators import METHODS
+
+    defaults = LoopProtocol()
+    for f in fields(LoopProtocol):
+        spec = _FLAGS[f.name]
+        field_default = getattr(defaults, f.name)
+        if new_recording is None:  # the default in the flag's units, as loop_flags reads it
+            default = field_default * spec.scale if isinstance(field_default, float) else field_default
+            said = "" if field_default is None else f" Default {_flag_value(f.name, field_default)}."
+            said += " Training and evaluation then run the same way" + (
+                "." if f.name in _TELEOP_FIELDS else " (scripted expert only).")
+        else:
+            default = None
+            said = (f". As filic collect {spec.flag}; the policies run with the recording's. Default: a given or "
+                    f"finished recording's own, {_flag_value(f.name, new_recording.get(f.name, field_default))} "
+                    "for a new one.")
+        kwargs: dict[str, Any] = {"default": default, "help": spec.help + ("" if said.startswith(".") else ".") + said,
+                                  "dest": f.name}
+        if isinstance(field_default, bool):
+            kwargs["action"] = "store_true"
+        elif isinstance(field_default, str):
+            kwargs["choices"] = METHODS
+        else:
+            kwargs.update(type=float, metavar=_METAVARS[f.name])
+        parser.add_argument(spec.flag, **kwargs)
+
+
+def loop_flags(args: argparse.Namespace) -> dict[str, Any]:
+    """The protocol fields the flags of ``add_loop_flags`` gave (field: value in the field's units; None: not
+    given), each checked for its range (FilicError naming the flag)."""
+    values = {f.name: getattr(args, f.name) for f in fields(LoopProtocol)}
+    values = {name: (v / _FLAGS[name].scale if isinstance(v, float) else v) for name, v in values.items()}
+    check_ranges(values)
+    return values
 
 
 def _flag_value(name: str, value: Any) -> str:
     if value is None:
         return "the default"
-    if name in ("block_height_m", "payload_kg"):  # the flags' mm and g
-        return f"{1000 * value:g}"
+    if isinstance(value, bool):
+        return "on" if value else "off"
+    value = value * _FLAGS[name].scale if isinstance(value, float) else value
     return f"{value:g}" if isinstance(value, float) else str(value)
 
 
 def _difference_words(name: str, had: Any, value: Any) -> str:
     """"with --flag had, not value" (a flag's own units); "with/without --flag" for a switch."""
-    flag = _FLAGS[name]
+    flag = _FLAGS[name].flag
     if isinstance(had, bool):
         return f"{'with' if had else 'without'} {flag}"
     if had is None:

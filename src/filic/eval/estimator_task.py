@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from filic.data.collection import check_protocol_flags
+from filic.data.protocol import check_ranges
 from filic.errors import FilicError
 from filic.estimation.estimators import METHODS
 from filic.outputs import prepare_out, progress, summary, write_metrics
@@ -256,8 +257,8 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1 or args.workers < 1:
         raise FilicError("--episodes and --workers must be at least 1")
-    check_protocol_flags(args.command_noise_mm, args.friction_compensation,
-                         command_noise_tau_s=args.command_noise_tau_s)
+    check_protocol_flags(args.command_noise_mm, args.command_noise_tau_s)
+    check_ranges({"friction_compensation": args.friction_compensation})
     out = prepare_out(args.out)
     m = run_experiment(out, args.episodes, args.seed, args.workers, args.command_noise_mm, args.friction_compensation,
                        args.estimator, args.profile, args.command_noise_tau_s)

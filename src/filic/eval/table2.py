@@ -48,9 +48,8 @@ from filic.data.collection import (
     recorded_expert_overrides,
     recorded_expert_search,
 )
-from filic.data.protocol import LoopProtocol
+from filic.data.protocol import LoopProtocol, add_loop_flags, loop_flags
 from filic.errors import FilicError
-from filic.estimation.estimators import METHODS
 from filic.eval.demo_time import demonstration_end_times, split_successes
 from filic.eval.landing import demonstration_landings
 from filic.eval.rollout import DEFAULT_ACTION_STEPS
@@ -997,45 +996,14 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--command-noise-mm", type=float, default=None, metavar="MM",
                         help="DART noise of the recording (filic collect --command-noise-mm; default: a given or "
                              f"finished recording's own, {DEFAULT_COMMAND_NOISE_MM:g} for a new one)")
-    parser.add_argument("--friction-compensation", type=float, default=None, metavar="C",
-                        help="the inner loop's Coulomb feed-forward while recording (filic collect "
-                             "--friction-compensation; the policies run with the recording's; default: a given or "
-                             f"finished recording's own, {DEFAULT_FRICTION_COMPENSATION:g} for a new one)")
-    parser.add_argument("--estimator", default=None, choices=METHODS,
-                        help="the wrench estimator behind the recorded and the policies' observation.wrench (filic "
-                             "collect --estimator; default: a given or finished recording's own, "
-                             f"{DEFAULT_ESTIMATOR} for a new one)")
-    parser.add_argument("--block-height-mm", type=float, default=None, metavar="MM",
-                        help="the task's block raised or lowered within +-MM per episode, in the demonstrations and "
-                             "the trials (filic collect --block-height-mm; default: a given or finished "
-                             "recording's own, 0 for a new one: the paper's fixed block)")
-    parser.add_argument("--payload-g", type=float, default=None, metavar="G",
-                        help="the tool loaded with an extra mass uniform in 0..G grams per episode, unknown to the "
-                             "digital twin, in the demonstrations and the trials (filic collect --payload-g; default: "
-                             "a given or finished recording's own, 0 for a new one: the bare peg)")
     parser.add_argument("--expert-search", default=None, choices=list(EXPERT_SEARCHES),
                         help="how the demonstrations' expert searches on the face (filic collect --expert-search; "
                              "default: a given or finished recording's own, 'direct' for a new one)")
-    parser.add_argument("--decouple-compliance", action="store_true", default=None,
-                        help="record with the inner loop's compliance decoupling (filic collect "
-                             "--decouple-compliance; the policies run with the recording's; default: a given or "
-                             "finished recording's own, off for a new one)")
-    parser.add_argument("--tare-load", action="store_true", default=None,
-                        help="record with the estimator's load tare at the tool (filic collect --tare-load; the "
-                             "policies run with the recording's; default: a given or finished recording's own, off "
-                             "for a new one)")
     parser.add_argument("--command-noise-tau-s", type=float, default=None, metavar="S",
                         help="record with DART's noise a first-order process of this time constant (filic collect "
                              "--command-noise-tau-s; default: a given or finished recording's own, 0 for a new one: a "
                              "new draw each tick)")
-    parser.add_argument("--load-feedforward", action="store_true", default=None,
-                        help="with --tare-load: record with the identified load's gravity fed forward (filic collect "
-                             "--load-feedforward; the policies run with the recording's; default: a given or finished "
-                             "recording's own, off for a new one)")
-    parser.add_argument("--tare-settle-s", type=float, default=None, metavar="S",
-                        help="record with the start pose held S seconds before the estimator's tare (filic collect "
-                             "--tare-settle-s; the policies run with the recording's; default: a given or finished "
-                             "recording's own, LoopConfig's for a new one)")
+    add_loop_flags(parser, {"estimator": DEFAULT_ESTIMATOR, "friction_compensation": DEFAULT_FRICTION_COMPENSATION})
     parser.add_argument("--train-jobs", type=int, default=None, metavar="J",
                         help="trainings run side by side, one process each (default: "
                              f"{DEFAULT_CPU_TRAIN_JOBS} without CUDA, 1 with it)")
@@ -1067,13 +1035,8 @@ def main(argv: list[str]) -> int:
     if (args.train_jobs is not None and args.train_jobs < 1) or (args.train_threads is not None
                                                                   and args.train_threads < 1):
         raise FilicError("--train-jobs and --train-threads must be at least 1")
-    check_protocol_flags(args.command_noise_mm, args.friction_compensation, args.block_height_mm, args.payload_g,
-                         args.tare_settle_s, args.command_noise_tau_s)
-    loop = {"estimator": args.estimator, "friction_compensation": args.friction_compensation,
-            "block_height_m": None if args.block_height_mm is None else args.block_height_mm / 1000,
-            "payload_kg": None if args.payload_g is None else args.payload_g / 1000,
-            "compliance_decoupling": args.decouple_compliance, "tare_load": args.tare_load,
-            "load_feedforward": args.load_feedforward, "tare_settle_s": args.tare_settle_s}
+    check_protocol_flags(args.command_noise_mm, args.command_noise_tau_s)
+    loop = loop_flags(args)
     if args.contact_search_mm:  # a one-line error now, not after the recording and the trainings
         from filic.control.contact_search import ContactSearchConfig
 

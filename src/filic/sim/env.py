@@ -22,6 +22,7 @@ import numpy as np
 from filic.control.ik import IKSolver
 from filic.control.runtime import ControlLoop, LoopConfig, Observation
 from filic.control.targets import CartesianTarget
+from filic.data.protocol import MAX_TARE_SETTLE_S
 from filic.errors import FilicError
 from filic.estimation.calibration import calibrate_plant
 from filic.robots.config import TOOL_BODY, RobotConfig
@@ -68,8 +69,9 @@ class PegInHoleEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
 
     def __init__(self, config: EnvConfig = EnvConfig()) -> None:
-        if config.tare_settle_s is not None and not 0.0 <= config.tare_settle_s <= 10.0:
-            raise FilicError(f"the hold before the tare must be 0 to 10 s, got {config.tare_settle_s:g} s")
+        if config.tare_settle_s is not None and not 0.0 <= config.tare_settle_s <= MAX_TARE_SETTLE_S:
+            raise FilicError(f"the hold before the tare must be 0 to {MAX_TARE_SETTLE_S:g} s, got "
+                             f"{config.tare_settle_s:g} s")
         if config.wrist_fovy_deg is not None and not 1.0 <= config.wrist_fovy_deg <= 170.0:
             raise FilicError(f"the wrist camera's field of view must be 1 to 170 deg, got {config.wrist_fovy_deg:g}")
         self.cfg = config

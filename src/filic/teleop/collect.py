@@ -32,7 +32,7 @@ from filic.data.collection import (
     load_collection,
     wrist_fovy_of,
 )
-from filic.data.protocol import LoopProtocol
+from filic.data.protocol import LoopProtocol, add_loop_flags, loop_flags
 from filic.errors import FilicError
 from filic.outputs import progress, summary, write_json
 
@@ -410,7 +410,6 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--image-size", default="96x128", help="camera HxW (the paper preset uses 240x320)")
     parser.add_argument("--profile", default="default")
-    parser.add_argument("--estimator", default="inverse_dynamics")
     parser.add_argument("--video", choices=list(VIDEO_QUALITIES), default=None,
                         help="camera streams: compact (default for a new dataset; H.264 crf 20, 4:2:0) or lossless "
                         "(crf 0, 4:4:4, about 4x larger); a resumed dataset keeps its own")
@@ -422,44 +421,12 @@ def main(argv: list[str]) -> int:
                         "executed command wanders off the expert's instead of jumping every tick, and the quasi-static "
                         "estimate reads less of the arm's inertia as force (beyond DART; default 0: a new draw each "
                         "tick; scripted expert only)")
-    parser.add_argument("--friction-compensation", type=float, default=0.0, metavar="C",
-                        help="inner-loop Coulomb feed-forward, fraction 0..1 of the identified friction level "
-                        "(default 0: the paper's law); training and evaluation then run the loop the same way")
-    parser.add_argument("--block-height-mm", type=float, default=0.0, metavar="MM",
-                        help="raise or lower the block uniformly within +-MM each episode, beyond the paper "
-                        "(default 0: its fixed block); evaluation then draws its trials the same way "
-                        "(scripted expert only)")
-    parser.add_argument("--payload-g", type=float, default=0.0, metavar="G",
-                        help="the tool carries an extra mass drawn uniformly in 0..G grams each episode, as a gripper "
-                        "holds plugs of different weights; the digital twin does not know it and only the "
-                        "estimator's tare at each episode's start removes it from the wrench estimate, the measured "
-                        "joint torques keep it (beyond the paper; default 0: the bare peg); evaluation then draws its "
-                        "trials the same way (scripted expert only)")
-    parser.add_argument("--tare-load", action="store_true",
-                        help="the estimator's tare at each episode's start waits 1 s for the arm to come to rest, "
-                        "then also identifies a point mass at the tool's centre of mass and subtracts its gravity at "
-                        "the present pose afterwards, instead of only a fixed joint-space bias (beyond the paper; for "
-                        "--payload-g); training and evaluation then run the estimator the same way (scripted expert "
-                        "only)")
-    parser.add_argument("--load-feedforward", action="store_true",
-                        help="with --tare-load: the inner loop also feeds forward the identified load's gravity "
-                        "torque, so that the arm does not sag under it (beyond the paper; "
-                        "LoopConfig.load_feedforward); training and evaluation then run the loop the same way "
-                        "(scripted expert only)")
-    parser.add_argument("--tare-settle-s", type=float, default=None, metavar="S",
-                        help="hold the start pose S seconds (0..10) before the estimator's tare (default: 2 host "
-                        "ticks, or 1 s with --tare-load; LoopConfig.settle); training and evaluation then start "
-                        "their episodes the same way (scripted expert only)")
     parser.add_argument("--expert-search", choices=list(EXPERT_SEARCHES), default="direct",
                         help="how the scripted expert searches once the peg lands on the face: 'direct' slides "
                         "towards the hole it sees (the paper's correction), 'spiral' searches blind around where it "
                         "touched, its first step towards +x, 'spiral_random' the same from a random direction each "
                         "search; both beyond the paper (scripted expert only)")
-    parser.add_argument("--decouple-compliance", action="store_true",
-                        help="the inner loop runs the joint stiffness matrix whose TCP force-to-translation compliance "
-                        "has no cross terms, so that a press does not push the tip sideways (beyond the paper; "
-                        "filic.control.impedance.decoupled_stiffness); training and evaluation then run the loop "
-                        "the same way (scripted expert only)")
+    add_loop_flags(parser)
     parser.add_argument("--expert-set", action="append", default=[], metavar="FIELD=JSON",
                         help="a scripted-expert setting (filic.teleop.expert.ExpertConfig, repeatable), e.g. "
                         "landing_speed=0.005 to land the peg at 5 mm/s instead of descending at 2 cm/s onto the "
@@ -467,14 +434,16 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1:
         raise FilicError("--episodes must be at least 1")
-    check_protocol_flags(args.command_noise_mm, args.friction_compensation, args.block_height_mm, args.payload_g,
-                         args.tare_settle_s, args.command_noise_tau_s)
-    if (args.command_noise_mm or args.block_height_mm or args.payload_g or args.expert_search != "direct"
-            or args.decouple_compliance or args.expert_set or args.tare_load or args.load_feedforward
-            or args.tare_settle_s is not None or args.command_noise_tau_s) and args.teleop:
-        raise FilicError("--command-noise-mm, --command-noise-tau-s, --block-height-mm, --payload-g, --expert-search, "
-                         "--expert-set, --decouple-compliance, --tare-load, --load-feedforward and --tare-settle-s are "
-                         "for the scripted expert only")
+    check_protocol_flags(args.command_noise_mm, args.command_noise_tau_s)
+    loop = LoopProtocol(**loop_flags(args))
+    scripted_only = [flag for flag, given in (("--command-noise-mm", args.command_noise_mm),
+                                              ("--command-noise-tau-s", args.command_noise_tau_s),
+                                              ("--expert-search", args.expert_search != "direct"),
+                                              ("--expert-set", args.expert_set))
+                     if given] + loop.scripted_only_flags()
+    if scripted_only and args.teleop:
+        raise FilicError(f"teleoperation records the paper's task and loop: {scripted_only[0]} is for the scripted "
+                         "expert only")
     from filic.settings import parse_set
     from filic.teleop.expert import expert_config
 
@@ -482,23 +451,16 @@ def main(argv: list[str]) -> int:
     expert_config(args.expert_search, expert_overrides)  # unknown fields and bad values: one line, before anything
     if args.workers < 1:
         raise FilicError("--workers must be at least 1")
-    from filic.estimation.estimators import METHODS
     from filic.sim.profiles import get_profile
 
     get_profile(args.profile)
-    if args.estimator not in METHODS:
-        raise FilicError(f"unknown estimator {args.estimator!r} (known: {', '.join(METHODS)})")
     image_hw = _image_size(args.image_size)
     root = Path(args.out)
     root.mkdir(parents=True, exist_ok=True)
     if args.teleop:
-        record = collect_teleop(root, args.episodes, args.teleop, image_hw, args.profile, args.estimator, args.seed,
-                                args.video, args.friction_compensation)
+        record = collect_teleop(root, args.episodes, args.teleop, image_hw, args.profile, loop.estimator, args.seed,
+                                args.video, loop.friction_compensation)
     else:
-        loop = LoopProtocol(estimator=args.estimator, friction_compensation=args.friction_compensation,
-                            compliance_decoupling=args.decouple_compliance, tare_load=args.tare_load,
-                            load_feedforward=args.load_feedforward, tare_settle_s=args.tare_settle_s,
-                            block_height_m=args.block_height_mm / 1000, payload_kg=args.payload_g / 1000)
         record = collect_scripted(root, args.episodes, args.seed, args.workers, image_hw, args.profile, loop,
                                   video=args.video, command_noise_m=args.command_noise_mm / 1000,
                                   expert_search=args.expert_search, expert_overrides=expert_overrides,
