@@ -195,6 +195,8 @@ def test_report_header_says_when_the_demonstrations_were_recorded_with_dart():
     assert recording_note({"estimator": "inverse_dynamics"}) == ""
     assert recording_note({"estimator": "momentum_observer"}) == "; wrench estimator momentum_observer"
     assert recording_note({"expert_search": "direct"}) == ""
+    assert recording_note({"hole_range_m": 0.03}) == (
+        "; the hole drawn within +-30 mm in x and y per episode (the paper's fixed hole: +-1 mm)")
     assert "random start direction" in recording_note({"expert_search": "spiral_random"})
     assert recording_note({"expert_overrides": {"landing_speed": 0.005}}) == (
         "; the expert's landing_speed = 0.005 (beyond the paper)")

@@ -913,6 +913,9 @@ def recording_note(collection: dict[str, Any]) -> str:
     if loop.block_height_m:
         note += (f"; the block raised or lowered within +-{1000 * loop.block_height_m:g} mm per episode (beyond the "
                  "paper)")
+    if loop.hole_range_m != LoopProtocol.hole_range_m:
+        note += (f"; the hole drawn within +-{1000 * loop.hole_range_m:g} mm in x and y per episode (the paper's "
+                 f"fixed hole: +-{1000 * LoopProtocol.hole_range_m:g} mm)")
     if loop.payload_kg:
         note += (f"; the tool loaded with 0..{1000 * loop.payload_kg:g} g per episode, unknown to the twin, tared out "
                  "of the wrench only (beyond the paper)")
