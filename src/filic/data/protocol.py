@@ -133,12 +133,13 @@ class _Flag:
     low: float = 0.0  # the flag's range, in its units (numbers only)
     high: float = 1.0
     unit: str = ""  # the flag's unit, for messages
+    metavar: str = ""  # a number's name in the help (numbers only)
 
 
 _FLAGS: dict[str, _Flag] = {
     "estimator": _Flag("--estimator", "the wrench estimator behind the recorded and the policies' observation.wrench"),
     "friction_compensation": _Flag("--friction-compensation", "the inner loop's Coulomb feed-forward, fraction 0..1 "
-                                   "of the identified friction level (0: the paper's law)"),
+                                   "of the identified friction level (0: the paper's law)", metavar="C"),
     "compliance_decoupling": _Flag("--decouple-compliance", "the inner loop runs the joint stiffness matrix whose TCP "
                                    "force-to-translation compliance has no cross terms, so that a press does not push "
                                    "the tip sideways (beyond the paper; filic.control.impedance.decoupled_stiffness)"),
@@ -151,21 +152,21 @@ _FLAGS: dict[str, _Flag] = {
                               "paper; LoopConfig.load_feedforward)"),
     "tare_settle_s": _Flag("--tare-settle-s", "hold the start pose S seconds (0..10) before the estimator's tare "
                            "(LoopConfig.settle; its default: 2 host ticks, or 1 s with --tare-load)",
-                           high=MAX_TARE_SETTLE_S, unit="s"),
+                           high=MAX_TARE_SETTLE_S, unit="s", metavar="S"),
     "block_height_m": _Flag("--block-height-mm", "raise or lower the block uniformly within +-MM (0..10) each "
-                            "episode (beyond the paper; 0: its fixed block)", scale=1000.0, high=10.0, unit="mm"),
+                            "episode (beyond the paper; 0: its fixed block)", scale=1000.0, high=10.0, unit="mm",
+                            metavar="MM"),
     "payload_kg": _Flag("--payload-g", "the tool carries an extra mass drawn uniformly in 0..G grams (0..1000) each "
                         "episode, as a gripper holds plugs of different weights; the digital twin does not know it, "
                         "only the estimator's tare removes it from the wrench estimate and the measured joint torques "
-                        "keep it (beyond the paper; 0: the bare peg)", scale=1000.0, high=1000.0, unit="g"),
+                        "keep it (beyond the paper; 0: the bare peg)", scale=1000.0, high=1000.0, unit="g",
+                        metavar="G"),
     "hole_range_m": _Flag("--hole-range-mm", "draw the hole's centre uniformly within +-MM (0..50) of its nominal "
                           "place in x and y each episode, so that the arm meets it in more poses (1: a fixed hole "
                           "within its machining tolerance; wider is beyond the paper)", scale=1000.0,
-                          high=1000 * MAX_HOLE_RANGE_M, unit="mm"),
+                          high=1000 * MAX_HOLE_RANGE_M, unit="mm", metavar="MM"),
 }
 _TELEOP_FIELDS = ("estimator", "friction_compensation")  # the fields a teleoperated recording runs too
-_METAVARS = {"friction_compensation": "C", "tare_settle_s": "S", "block_height_m": "MM", "payload_kg": "G",
-             "hole_range_m": "MM"}
 
 
 def check_ranges(values: Mapping[str, Any]) -> None:
@@ -209,7 +210,7 @@ def add_loop_flags(parser: argparse.ArgumentParser, new_recording: Mapping[str, 
         elif isinstance(field_default, str):
             kwargs["choices"] = METHODS
         else:
-            kwargs.update(type=float, metavar=_METAVARS[f.name])
+            kwargs.update(type=float, metavar=spec.metavar)
         parser.add_argument(spec.flag, **kwargs)
 
 
