@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from filic.data.protocol import MAX_HOLE_RANGE_M
 from filic.errors import FilicError
 from filic.robots.config import TOOL_BODY
 
@@ -79,8 +80,9 @@ class PegInHoleTask:
         self.cfg = cfg
         self.model = model
         self.block = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "hole_block")
-        if not 0.0 <= cfg.perturb_m <= 0.05:
-            raise FilicError(f"the hole's draw must be 0..50 mm, got {1000 * cfg.perturb_m:g} mm")
+        if not 0.0 <= cfg.perturb_m <= MAX_HOLE_RANGE_M:
+            raise FilicError(f"the hole's draw must be 0..{1000 * MAX_HOLE_RANGE_M:g} mm, got "
+                             f"{1000 * cfg.perturb_m:g} mm")
         if not 0.0 <= cfg.perturb_height_m <= 0.01:
             raise FilicError(f"the block height perturbation must be 0..10 mm, got {1000 * cfg.perturb_height_m:g} mm")
         if not 0.0 <= cfg.payload_kg <= 1.0:
