@@ -12,15 +12,14 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from filic.data.collection import collection_path, load_collection
 from filic.data.protocol import LoopProtocol
 from filic.errors import FilicError
+from filic.eval.table2 import evaluated_trials
 from filic.sim.tasks.peg_in_hole import PegInHoleConfig
 
 
@@ -31,21 +30,16 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--folder", default="eval", help="the evaluations' folder in OUT (eval, eval_clock_held, ...)")
     args = parser.parse_args(argv)
     try:
-        if not collection_path(args.out / "dataset").exists():
-            raise FilicError(f"{args.out / 'dataset'} holds no FILIC recording (is {args.out} a table2 OUT?)")
         if args.bins < 1:
             raise FilicError("--bins must be at least 1")
-        reach = LoopProtocol.of(load_collection(args.out / "dataset")).hole_range_m
-        found = sorted((args.out / args.folder).glob("*/metrics.json"))
-        if not found:
-            raise FilicError(f"no evaluations in {args.out / args.folder}")
+        record, evaluations = evaluated_trials(args.out, args.folder)
+        reach = LoopProtocol.of(record).hole_range_m
         edges = np.linspace(0.0, reach, args.bins + 1)
         ranges = " / ".join(f"{1000 * a:.0f}-{1000 * b:.0f}" for a, b in itertools.pairwise(edges))
         print(f"successes per hole offset ({ranges} mm, the larger of |dx| and |dy|); then dx < 0 / dx > 0; "
               "dy < 0 / dy > 0")
         nominal = np.array(PegInHoleConfig().hole_xy_m)
-        for path in found:
-            trials = json.loads(path.read_text())["per_trial"]
+        for name, trials in evaluations.items():
             offset = np.array([t["hole_xy_m"] for t in trials], dtype=float) - nominal
             ok = np.array([bool(t["success"]) for t in trials])
             which = np.minimum(np.searchsorted(edges, np.max(np.abs(offset), axis=1), side="right") - 1,
@@ -54,7 +48,7 @@ def main(argv: list[str]) -> int:
             halves = "; ".join(" / ".join(f"{ok[side].sum()}/{side.sum()}" for side in (offset[:, i] < 0,
                                                                                       offset[:, i] >= 0))
                                for i in range(2))
-            print(f"{path.parent.name}: {ok.sum()}/{len(ok)}; {cells}; {halves}")
+            print(f"{name}: {ok.sum()}/{len(ok)}; {cells}; {halves}")
     except (FilicError, OSError, KeyError, ValueError, TypeError) as e:
         print(f"success_by_hole: {e}", file=sys.stderr)
         return 2

@@ -13,17 +13,15 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from filic.data.collection import collection_path, load_collection
 from filic.data.protocol import LoopProtocol
 from filic.errors import FilicError
-from filic.eval.table2 import payload_ranges
+from filic.eval.table2 import evaluated_trials, payload_ranges
 
 
 def seed_payloads(seeds: set[int], record: dict[str, Any]) -> dict[int, float]:
@@ -45,21 +43,15 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--folder", default="eval", help="the evaluations' folder in OUT (eval, eval_clock_held, ...)")
     args = parser.parse_args(argv)
     try:
-        if not collection_path(args.out / "dataset").exists():
-            raise FilicError(f"{args.out / 'dataset'} holds no FILIC recording (is {args.out} a table2 OUT?)")
-        record = load_collection(args.out / "dataset")
+        if args.bins < 1:
+            raise FilicError("--bins must be at least 1")
+        record, evaluations = evaluated_trials(args.out, args.folder)
         top = LoopProtocol.of(record).payload_kg
         if top <= 0:
             raise FilicError(f"{args.out / 'dataset'} was recorded without a payload (--payload-g)")
-        if args.bins < 1:
-            raise FilicError("--bins must be at least 1")
-        found = sorted((args.out / args.folder).glob("*/metrics.json"))
-        if not found:
-            raise FilicError(f"no evaluations in {args.out / args.folder}")
         edges, _ = payload_ranges([], top, args.bins)
         ranges = " / ".join(f"{1000 * a:.0f}-{1000 * b:.0f}" for a, b in itertools.pairwise(edges))
         print(f"successes per payload range ({ranges} g)")
-        evaluations = {path.parent.name: json.loads(path.read_text())["per_trial"] for path in found}
         # the policies share their trials' seeds: each seed without a recorded payload is drawn once
         drawn = seed_payloads({int(t["seed"]) for trials in evaluations.values() for t in trials
                                if "payload_kg" not in t}, record)

@@ -294,6 +294,23 @@ def successes_by_payload(evals: dict[str, list[dict[str, Any]]], top_kg: float,
     return {"edges_kg": edges.tolist(), "results": results}
 
 
+def evaluated_trials(out: Path, folder: str = "eval") -> tuple[dict[str, Any], dict[str, list[dict[str, Any]]]]:
+    """A table2 OUT's recording record and, per policy evaluated in ``OUT/<folder>`` (its sub-folder's name), the
+    ``per_trial`` list of its ``metrics.json``. FilicError where OUT holds no FILIC recording or no evaluation."""
+    if not collection_path(out / "dataset").exists():
+        raise FilicError(f"{out / 'dataset'} holds no FILIC recording (is {out} a table2 OUT?)")
+    found = sorted((out / folder).glob("*/metrics.json"))
+    if not found:
+        raise FilicError(f"no evaluations in {out / folder}")
+    trials: dict[str, list[dict[str, Any]]] = {}
+    for path in found:
+        try:
+            trials[path.parent.name] = json.loads(path.read_text())["per_trial"]
+        except (json.JSONDecodeError, KeyError, TypeError) as e:
+            raise FilicError(f"{path} is not an evaluation's metrics (no per_trial list): {e}") from None
+    return load_collection(out / "dataset"), trials
+
+
 def _payload_lines(by_payload: dict[str, Any] | None) -> list[str]:
     """The report's successes per payload range (``successes_by_payload``; nothing without a payload)."""
     if not by_payload:

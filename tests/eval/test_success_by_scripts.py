@@ -1,0 +1,71 @@
+"""``scripts/success_by_hole.py`` and ``success_by_payload.py``: a table2 OUT's successes split by where the hole was
+drawn and by the tool's payload."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
+
+
+def _script(name: str = "success_by_hole"):  # type: ignore[no-untyped-def]
+    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _out(tmp_path: Path, hole_range_m: float, trials: list[dict[str, object]] | None = None,
+         **record: float) -> Path:
+    meta = tmp_path / "dataset" / "meta"
+    meta.mkdir(parents=True)
+    (meta / "filic_collection.json").write_text(json.dumps({"episodes": 4, "attempts": [],
+                                                             "hole_range_m": hole_range_m, **record}))
+    trials = trials or [{"seed": 0, "success": True, "hole_xy_m": [0.36 + 0.002, -0.001]},  # near, dx > 0, dy < 0
+              {"seed": 1, "success": False, "hole_xy_m": [0.36 - 0.025, 0.004]},  # far, dx < 0
+              {"seed": 2, "success": True, "hole_xy_m": [0.36 + 0.001, 0.028]},  # far (in y), dx > 0
+              {"seed": 3, "success": False, "hole_xy_m": [0.36 - 0.012, 0.0]}]  # middle, dx < 0
+    (tmp_path / "eval" / "pos").mkdir(parents=True)
+    (tmp_path / "eval" / "pos" / "metrics.json").write_text(json.dumps({"per_trial": trials}))
+    return tmp_path
+
+
+def test_trials_split_by_the_holes_offset(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert _script().main([str(_out(tmp_path, 0.03))]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("successes per hole offset (0-10 / 10-20 / 20-30 mm")
+    assert lines[1] == "pos: 2/4; 1/1 / 0/1 / 1/2; 0/2 / 2/2; 1/1 / 1/3"
+
+
+def test_an_out_without_a_recording_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert _script().main([str(tmp_path)]) == 2
+    assert "holds no FILIC recording" in capsys.readouterr().err
+
+
+def test_trials_split_by_payload(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    trials = [{"seed": 0, "success": True, "payload_kg": 0.05}, {"seed": 1, "success": False, "payload_kg": 0.15},
+              {"seed": 2, "success": True, "payload_kg": 0.95}, {"seed": 3, "success": False, "payload_kg": 0.25}]
+    out = _out(tmp_path, 0.001, trials, payload_kg=1.0)
+    assert _script("success_by_payload").main([str(out), "--bins", "2"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "successes per payload range (0-500 / 500-1000 g)"
+    assert lines[1] == "pos: 2/4; 1/3 / 1/1; mean payload of failures 200 g, of successes 500 g"
+
+
+def test_a_recording_without_a_payload_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert _script("success_by_payload").main([str(_out(tmp_path, 0.001))]) == 2
+    assert "recorded without a payload" in capsys.readouterr().err
+
+
+def test_a_corrupt_evaluation_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = _out(tmp_path, 0.03)
+    (out / "eval" / "pos_ef").mkdir()
+    (out / "eval" / "pos_ef" / "metrics.json").write_text('{"success_rate": 0.5')  # truncated
+    assert _script().main([str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("success_by_hole: ") and "pos_ef" in err and len(err.splitlines()) == 1
