@@ -251,6 +251,25 @@ def test_table2_records_with_the_protocol_asked_for(tmp_path: Path, monkeypatch:
     assert flag(calls[3], "--command-noise-tau-s") == 0.5
 
 
+def test_table2_record_only_records_with_the_flags_and_trains_nothing(tmp_path: Path,
+                                                                      monkeypatch: pytest.MonkeyPatch,
+                                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    import filic.teleop.collect as collect
+    from filic.eval import table2
+
+    calls: list[list[str]] = []
+    monkeypatch.setattr(collect, "main", lambda argv: calls.append(argv) or 0)
+    monkeypatch.setattr(table2, "run_table2", lambda *a, **k: pytest.fail("--record-only trained or evaluated"))
+    out = tmp_path / "t2"
+    assert cli_main(["experiment", "table2", "--out", str(out), "--record-only", "--demos", "4", "--seed", "3",
+                     "--payload-g", "500", "--command-noise-tau-s", "0.5"]) == 0
+    argv = calls[0]
+    assert argv[argv.index("--out") + 1] == str(out / "dataset") and argv[argv.index("--seed") + 1] == "3"
+    assert (argv[argv.index("--payload-g") + 1], argv[argv.index("--command-noise-tau-s") + 1]) == ("500", "0.5")
+    assert f"--dataset {out / 'dataset'} --seed K" in capsys.readouterr().out
+    assert not (out / "report.md").exists()
+
+
 def test_table2_resumes_a_recording_with_its_expert_settings(tmp_path: Path,
                                                              monkeypatch: pytest.MonkeyPatch) -> None:
     """A partial recording made with ``filic collect --expert-set`` goes on with the same settings."""

@@ -5,7 +5,9 @@ with identical seeds and hyperparameters, 50 seeded trials each through the full
 ``report.md`` (our table beside the paper's 68.0 / 80.0 / 90.0 %, Wilson intervals, Fisher's exact test and a
 Newcombe interval for every pair; the same for the successes no later than the slowest demonstration's,
 ``filic.eval.demo_time``), ``table2.png`` and ``metrics.json``. Every stage is resumable: a dataset,
-a finished run or a finished evaluation in OUT is reused, so an interrupted experiment continues.
+a finished run or a finished evaluation in OUT is reused, so an interrupted experiment continues. ``--record-only``
+records (or finishes) the demonstrations and stops, so that further training seeds share one recording
+(``--dataset D --seed K``).
 
 Policies that read the episode clock (``--set episode_time=true``) are evaluated a second time on the same trials
 with the clock they read held at the longest demonstration's time (``filic eval --clock-limit-s``; OUT/eval_clock_held,
@@ -1042,6 +1044,9 @@ def main(argv: list[str]) -> int:
                              "OUT/eval_latent_episode); the recording and trainings in OUT are reused")
     parser.add_argument("--no-ensemble-eval", action="store_true",
                         help="skip the second evaluation with ACT's temporal ensembling")
+    parser.add_argument("--record-only", action="store_true",
+                        help="record (or finish) the demonstrations with this protocol and stop: OUT/dataset, or "
+                             "--dataset; then train and evaluate further seeds on it with --dataset D --seed K")
     parser.add_argument("--no-clock-held-eval", action="store_true",
                         help="with policies that read the episode clock (--set episode_time=true), skip the "
                              "evaluation with the clock held at the longest demonstration's time (OUT/eval_clock_held)")
@@ -1069,6 +1074,15 @@ def main(argv: list[str]) -> int:
 
     eval_device = check_device(args.eval_device)
     out = prepare_out(args.out)
+    if args.record_only:
+        data_root = Path(args.dataset) if args.dataset else out / "dataset"
+        t0 = time.perf_counter()
+        c = ensure_dataset(data_root, args.demos, args.seed, args.workers, image_size, args.command_noise_mm,
+                           args.expert_search, loop, args.command_noise_tau_s)
+        summary(f"table2 --record-only: {c.get('episodes')} demonstrations ({recording_words(c)}) in "
+                f"{(time.perf_counter() - t0) / 60:.1f} min -> {data_root}; train and evaluate on it with "
+                f"--dataset {data_root} --seed K")
+        return 0
     m = run_table2(out, args.preset, args.demos, args.trials, args.steps, args.seed, args.workers,
                    Path(args.dataset) if args.dataset else None, image_size, not args.no_ensemble_eval,
                    args.seeds, args.dagger_episodes, args.action_steps, args.command_noise_mm, loop,
