@@ -98,3 +98,27 @@ def test_a_mismatch_names_the_first_flag_that_differs() -> None:
                                                "with --payload-g 1000, not 0"]
     assert had.mismatch(LoopProtocol(tare_load=True, payload_kg=1.0)) == "with --tare-settle-s 0.5, not the default"
     assert had.replace(payload_kg=None, estimator="momentum_observer").payload_kg == 1.0
+
+
+def test_the_expert_protocol_of_an_old_record_is_what_old_recordings_did() -> None:
+    from filic.data.collection import ExpertProtocol
+
+    old = ExpertProtocol.of({"attempts": []})
+    assert old == ExpertProtocol(0.0, 0.0, "direct", 1, {}) and not old.early_touch_cue
+    assert ExpertProtocol.of({"command_noise_m": 0.0015}).early_touch_cue  # version 1 under DART
+    new = ExpertProtocol.of({"command_noise_m": 0.0015, "command_noise_tau_s": 0.5, "expert_search": "spiral",
+                             "expert_version": 2, "expert_overrides": {"landing_speed": 0.005}})
+    assert not new.early_touch_cue and new.overrides == {"landing_speed": 0.005}
+
+
+def test_the_expert_protocol_says_the_first_setting_that_differs() -> None:
+    from filic.data.collection import ExpertProtocol
+
+    had = ExpertProtocol(0.0015, 0.5, "spiral", 2, {"landing_speed": 0.005})
+    assert had.mismatch() is None  # nothing given, nothing checked
+    assert had.mismatch(0.0015, 0.5, 2, "spiral", {"landing_speed": 0.005}) is None
+    assert had.mismatch(command_noise_m=0.0).startswith("with --command-noise-mm 1.5, not 0: pass the same")
+    assert had.mismatch(command_noise_tau_s=0.0).startswith("with --command-noise-tau-s 0.5, not 0")
+    assert had.mismatch(version=3).endswith("(it notices touch differently): record into a new folder")
+    assert had.mismatch(search="direct").startswith("with --expert-search spiral, not direct")
+    assert had.mismatch(overrides={}).startswith("with --expert-set landing_speed=0.005, not no --expert-set")

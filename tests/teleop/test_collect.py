@@ -165,13 +165,13 @@ def test_the_load_tare_is_recorded_with_each_episodes_identified_load_and_kept_o
 def test_dart_as_a_first_order_process_is_recorded_and_kept_on_resume(tmp_path, capsys):
     """--command-noise-tau-s: kept in the record (absent for white DART); a resume without it is refused, out of range
     or with teleop: one line."""
-    from filic.data.collection import load_collection, recorded_command_noise_tau
+    from filic.data.collection import ExpertProtocol, load_collection
 
     root = tmp_path / "ou"
     args = ["collect", "--episodes", "1", "--workers", "1", "--image-size", "32x48", "--out", str(root),
             "--command-noise-mm", "1.5"]
     assert main([*args, "--command-noise-tau-s", "0.5"]) == 0
-    assert recorded_command_noise_tau(load_collection(root)) == 0.5
+    assert ExpertProtocol.of(load_collection(root)).command_noise_tau_s == 0.5
     capsys.readouterr()
     assert main([*args[:2], "2", *args[3:]]) == 2
     assert "recorded with --command-noise-tau-s 0.5, not 0" in capsys.readouterr().err
@@ -250,12 +250,12 @@ def test_the_load_feed_forward_and_the_hold_before_the_tare_are_recorded_and_kep
 
 def test_the_expert_search_is_recorded_and_kept_on_resume(tmp_path, capsys):
     """--expert-search spiral: kept in the record; a resume with another search is refused, as teleop with it."""
-    from filic.data.collection import load_collection, recorded_expert_search
+    from filic.data.collection import ExpertProtocol, load_collection
 
     root = tmp_path / "sp"
     args = ["collect", "--episodes", "2", "--workers", "1", "--image-size", "32x48", "--out", str(root)]
     assert main([*args, "--expert-search", "spiral"]) == 0
-    assert recorded_expert_search(load_collection(root)) == "spiral"
+    assert ExpertProtocol.of(load_collection(root)).search == "spiral"
     capsys.readouterr()
     assert main([*args[:2], "3", *args[3:]]) == 2
     assert "recorded with --expert-search spiral, not direct" in capsys.readouterr().err
@@ -284,12 +284,12 @@ def test_compliance_decoupling_is_recorded_and_kept_on_resume(tmp_path, capsys):
 
 def test_expert_settings_are_recorded_and_kept_on_resume(tmp_path, capsys):
     """--expert-set landing_speed=0.005: kept in the record; a resume without it is refused, as a bad setting."""
-    from filic.data.collection import load_collection, recorded_expert_overrides
+    from filic.data.collection import ExpertProtocol, load_collection
 
     root = tmp_path / "es"
     args = ["collect", "--episodes", "2", "--workers", "1", "--image-size", "32x48", "--out", str(root)]
     assert main([*args, "--expert-set", "landing_speed=0.005"]) == 0
-    assert recorded_expert_overrides(load_collection(root)) == {"landing_speed": 0.005}
+    assert ExpertProtocol.of(load_collection(root)).overrides == {"landing_speed": 0.005}
     capsys.readouterr()
     assert main([*args[:2], "3", *args[3:]]) == 2
     assert "recorded with --expert-set landing_speed=0.005, not no --expert-set" in capsys.readouterr().err

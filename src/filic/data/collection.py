@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -52,34 +53,54 @@ def wrist_fovy_of(record: dict[str, Any]) -> float:
     return float(record.get("wrist_fovy_deg", LEGACY_WRIST_FOVY_DEG))
 
 
-def recorded_expert_search(record: dict[str, Any]) -> str:
-    """How a recording's scripted expert searched on the face (``filic.teleop.expert.EXPERT_SEARCHES``); records
-    from before the setting searched "direct"."""
-    return str(record.get("expert_search", "direct"))
+@dataclass(frozen=True)
+class ExpertProtocol:
+    """How a recording's scripted expert demonstrated, kept in its record: the DART noise on the executed command (m,
+    std per axis; ``filic collect --command-noise-mm``) and its time constant (s, 0: a new draw each tick;
+    ``--command-noise-tau-s``), the search on the face (``filic.teleop.expert.EXPERT_SEARCHES``,
+    ``--expert-search``), the expert's version (``EXPERT_VERSION``) and its settings changed from ``ExpertConfig``'s
+    defaults (``--expert-set``, field: value). A key absent from a record reads as what recordings from before that
+    setting did: no noise, a new draw each tick, the direct search, version 1, no settings changed."""
 
+    command_noise_m: float = 0.0
+    command_noise_tau_s: float = 0.0
+    search: str = "direct"
+    version: int = 1
+    overrides: Mapping[str, Any] = field(default_factory=dict)
 
-def recorded_expert_overrides(record: dict[str, Any]) -> dict[str, Any]:
-    """The scripted expert's settings a recording changed from ``filic.teleop.expert.ExpertConfig``'s defaults
-    (``filic collect --expert-set``, field: value); {} for records without any."""
-    return dict(record.get("expert_overrides") or {})
+    @classmethod
+    def of(cls, record: Mapping[str, Any]) -> ExpertProtocol:
+        return cls(command_noise_m=float(record.get("command_noise_m") or 0.0),
+                   command_noise_tau_s=float(record.get("command_noise_tau_s") or 0.0),
+                   search=str(record.get("expert_search", "direct")),
+                   version=int(record.get("expert_version", 1)),
+                   overrides=dict(record.get("expert_overrides") or {}))
 
+    @property
+    def early_touch_cue(self) -> bool:
+        """Whether the touch events came from the version-1 expert under DART noise, whose force-only cue fired in
+        the air, up to a second before the peg touched (``filic experiment estimators``)."""
+        return self.command_noise_m > 0 and self.version < 2
 
-def recorded_expert_version(record: dict[str, Any]) -> int:
-    """The scripted expert's version (``filic.teleop.expert.EXPERT_VERSION``) a recording's demonstrations
-    were made with; 1 for those from before the setting."""
-    return int(record.get("expert_version", 1))
-
-
-def recorded_command_noise_tau(record: dict[str, Any]) -> float:
-    """The time constant (s) of a recording's DART noise (``filic collect --command-noise-tau-s``); 0 (a new draw
-    each tick) for those from before the setting."""
-    return float(record.get("command_noise_tau_s") or 0.0)
-
-
-def early_touch_cue(record: dict[str, Any]) -> bool:
-    """Whether a recording's touch events came from the version-1 expert under DART noise, whose force-only cue
-    fired in the air, up to a second before the peg touched (``filic experiment estimators``)."""
-    return float(record.get("command_noise_m") or 0.0) > 0 and recorded_expert_version(record) < 2
+    def mismatch(self, command_noise_m: float | None = None, command_noise_tau_s: float | None = None,
+                 version: int | None = None, search: str | None = None,
+                 overrides: Mapping[str, Any] | None = None) -> str | None:
+        """How this protocol differs from the settings given (None: that setting is not checked), in words that
+        follow "was recorded" and say what to do; None where it does not."""
+        again = ": pass the same to resume or reuse it, or use another folder"
+        if command_noise_m is not None and self.command_noise_m != command_noise_m:
+            return (f"with --command-noise-mm {1000 * self.command_noise_m:g}, not {1000 * command_noise_m:g}"
+                    f"{again}")
+        if command_noise_tau_s is not None and self.command_noise_tau_s != command_noise_tau_s:
+            return f"with --command-noise-tau-s {self.command_noise_tau_s:g}, not {command_noise_tau_s:g}{again}"
+        if version is not None and self.version != version:
+            return (f"by the scripted expert version {self.version}, this version's is {version} (it notices touch "
+                    "differently): record into a new folder")
+        if search is not None and self.search != search:
+            return f"with --expert-search {self.search}, not {search}{again}"
+        if overrides is not None and _json_normal(self.overrides) != _json_normal(overrides):
+            return f"with {expert_set_words(self.overrides)}, not {expert_set_words(overrides)}{again}"
+        return None
 
 
 def check_protocol_flags(command_noise_mm: float | None, command_noise_tau_s: float | None = None) -> None:
@@ -94,44 +115,28 @@ def check_protocol_flags(command_noise_mm: float | None, command_noise_tau_s: fl
 
 def check_protocol(root: Path, record: dict[str, Any], loop: LoopProtocol | Mapping[str, Any],
                    command_noise_m: float | None = None, expert_version: int | None = None,
-                   expert_search: str | None = None, expert_overrides: dict[str, Any] | None = None,
+                   expert_search: str | None = None, expert_overrides: Mapping[str, Any] | None = None,
                    command_noise_tau_s: float | None = None) -> None:
     """FilicError when the recording ``record`` describes (one with attempts) was made with another loop protocol
-    than ``loop`` (a whole ``LoopProtocol``, or the fields given, field: value), or another DART command noise (m,
-    and its time constant, s), scripted-expert version, expert search or expert settings (``--expert-set``) than
-    given; None does not check that setting."""
+    than ``loop`` (a whole ``LoopProtocol``, or the fields given, field: value), or another expert protocol than the
+    settings given (``ExpertProtocol.mismatch``; None does not check that setting)."""
     if not record.get("attempts"):
         return
-    again = ": pass the same to resume or reuse it, or use another folder"
-    had_noise = float(record.get("command_noise_m") or 0.0)
-    if command_noise_m is not None and had_noise != command_noise_m:
-        raise FilicError(f"{root} was recorded with --command-noise-mm {1000 * had_noise:g}, not "
-                         f"{1000 * command_noise_m:g}{again}")
-    had_tau = recorded_command_noise_tau(record)
-    if command_noise_tau_s is not None and had_tau != command_noise_tau_s:
-        raise FilicError(f"{root} was recorded with --command-noise-tau-s {had_tau:g}, not {command_noise_tau_s:g}"
-                         f"{again}")
+    difference = ExpertProtocol.of(record).mismatch(command_noise_m, command_noise_tau_s, expert_version,
+                                                    expert_search, expert_overrides)
+    if difference is not None:
+        raise FilicError(f"{root} was recorded {difference}")
     difference = LoopProtocol.of(record).mismatch(loop)
     if difference is not None:
-        raise FilicError(f"{root} was recorded {difference}{again}")
-    had_version = recorded_expert_version(record)
-    if expert_version is not None and had_version != expert_version:
-        raise FilicError(f"{root} was recorded by the scripted expert version {had_version}, this version's is "
-                         f"{expert_version} (it notices touch differently): record into a new folder")
-    had_search = recorded_expert_search(record)
-    if expert_search is not None and had_search != expert_search:
-        raise FilicError(f"{root} was recorded with --expert-search {had_search}, not {expert_search}{again}")
-    had_overrides = recorded_expert_overrides(record)
-    if expert_overrides is not None and _json_normal(had_overrides) != _json_normal(expert_overrides):
-        raise FilicError(f"{root} was recorded with {expert_set_words(had_overrides)}, not "
-                         f"{expert_set_words(expert_overrides)}{again}")
+        raise FilicError(f"{root} was recorded {difference}: pass the same to resume or reuse it, or use another "
+                         "folder")
 
 
 def _json_normal(value: Any) -> str:
     return json.dumps(value, sort_keys=True)
 
 
-def expert_set_words(overrides: dict[str, Any]) -> str:
+def expert_set_words(overrides: Mapping[str, Any]) -> str:
     """``--expert-set`` items as a command line gives them ("no --expert-set" for none)."""
     if not overrides:
         return "no --expert-set"

@@ -64,12 +64,12 @@ def plot_traces(dataset: Any, episodes: list[int], path: Path) -> list[dict[str,
 def early_touch_marks(root: Path, described: list[dict[str, Any]]) -> bool:
     """Whether ``described`` episodes of the FILIC recording at ``root`` carry touch marks of the version-1
     expert, whose force-only cue fired early in the air when the recording had DART noise."""
-    from filic.data.collection import collection_path, early_touch_cue, load_collection
+    from filic.data.collection import ExpertProtocol, collection_path, load_collection
 
     if not collection_path(root).exists():
         return False
     touched = any(name == "touch" for d in described for name, _ in d["events"] or [])
-    return touched and early_touch_cue(load_collection(root))
+    return touched and ExpertProtocol.of(load_collection(root)).early_touch_cue
 
 
 def main(argv: list[str]) -> int:

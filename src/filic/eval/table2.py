@@ -40,16 +40,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from filic.data.collection import (
-    check_protocol,
-    check_protocol_flags,
-    collection_path,
-    early_touch_cue,
-    load_collection,
-    recorded_command_noise_tau,
-    recorded_expert_overrides,
-    recorded_expert_search,
-)
+from filic.data.collection import ExpertProtocol, check_protocol, check_protocol_flags, collection_path, load_collection
 from filic.data.protocol import LoopProtocol, add_loop_flags, loop_flags
 from filic.errors import FilicError
 from filic.eval.demo_time import demonstration_end_times, split_successes
@@ -116,11 +107,11 @@ def ensure_dataset(root: Path, episodes: int, seed: int, workers: int, image_siz
                    expert_search=expert_search, command_noise_tau_s=command_noise_tau_s)
     expert_set: list[str] = []
     if record.get("attempts"):  # a resumed recording goes on as it was made
-        expert_set = [f"--expert-set={k}={json.dumps(v)}" for k, v in recorded_expert_overrides(record).items()]
-        command_noise_mm = 1000 * float(record.get("command_noise_m") or 0.0)
-        command_noise_tau_s = recorded_command_noise_tau(record)
+        expert = ExpertProtocol.of(record)
+        expert_set = [f"--expert-set={k}={json.dumps(v)}" for k, v in expert.overrides.items()]
+        command_noise_mm, command_noise_tau_s = 1000 * expert.command_noise_m, expert.command_noise_tau_s
         protocol = LoopProtocol.of(record)
-        expert_search = recorded_expert_search(record)
+        expert_search = expert.search
     else:
         protocol = LoopProtocol(estimator=DEFAULT_ESTIMATOR,
                                 friction_compensation=DEFAULT_FRICTION_COMPENSATION).replace(**given)
@@ -919,10 +910,9 @@ def recording_note(collection: dict[str, Any]) -> str:
     """How the demonstrations' commands were perturbed (``filic collect --command-noise-mm``) and the inner loop's
     friction feed-forward (``--friction-compensation``) and the wrench estimator (``--estimator``), where they differ
     from the paper's protocol."""
-    noise = float(collection.get("command_noise_m") or 0.0)
-    loop = LoopProtocol.of(collection)
+    loop, expert = LoopProtocol.of(collection), ExpertProtocol.of(collection)
+    noise, tau = expert.command_noise_m, expert.command_noise_tau_s
     note = f"; DART: executed with {1000 * noise:g} mm command noise" if noise else ""
-    tau = recorded_command_noise_tau(collection)
     if noise and tau:
         note += f" (a first-order process of time constant {tau:g} s, beyond DART)"
     if loop.friction_compensation:
@@ -945,17 +935,15 @@ def recording_note(collection: dict[str, Any]) -> str:
         note += "; the inner loop also holds the identified load (its gravity fed forward; beyond the paper)"
     if loop.tare_settle_s is not None:
         note += f"; the start pose held {loop.tare_settle_s:g} s before the tare"
-    search = recorded_expert_search(collection)
-    if search != "direct":
-        start = "a random start direction each search" if search == "spiral_random" else "starting towards +x"
+    if expert.search != "direct":
+        start = "a random start direction each search" if expert.search == "spiral_random" else "starting towards +x"
         note += f"; the expert's correction a blind spiral around where it touched, {start} (beyond the paper)"
     if loop.compliance_decoupling:
         note += "; inner loop with compliance decoupling: a press does not push the tip sideways (beyond the paper)"
-    overrides = recorded_expert_overrides(collection)
-    if overrides:
-        settings = ", ".join(f"{k} = {v}" for k, v in sorted(overrides.items()))
+    if expert.overrides:
+        settings = ", ".join(f"{k} = {v}" for k, v in sorted(expert.overrides.items()))
         note += f"; the expert's {settings} (beyond the paper)"
-    if early_touch_cue(collection):
+    if expert.early_touch_cue:
         note += "; scripted expert version 1 (its force-only touch cue fired in the air under DART)"
     return note
 

@@ -30,12 +30,10 @@ from typing import Any
 import numpy as np
 
 from filic.data.collection import (
+    ExpertProtocol,
     camera_supersample_of,
     collection_path,
     load_collection,
-    recorded_expert_overrides,
-    recorded_expert_search,
-    recorded_expert_version,
     wrist_fovy_of,
 )
 from filic.data.protocol import LoopProtocol
@@ -160,7 +158,7 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     record = load_collection(out)
     if not record.get("attempts"):
         raise FilicError(f"{out} was not recorded by `filic collect` (no {collection_path(out).name})")
-    profile, loop = str(record.get("profile", "default")), LoopProtocol.of(record)
+    profile, loop, expert = str(record.get("profile", "default")), LoopProtocol.of(record), ExpertProtocol.of(record)
     height, width = (int(x) for x in record["image_hw"])
     image_hw = (height, width)
     supersample = camera_supersample_of(policy.config.extra)
@@ -171,8 +169,8 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     if trained_fovy != fovy:
         raise FilicError(f"the checkpoint was trained on frames of a {trained_fovy:g} deg wrist camera, {demos} was "
                          f"recorded with {fovy:g} deg")
-    if recorded_expert_version(record) != EXPERT_VERSION:
-        raise FilicError(f"{demos} was recorded by the scripted expert version {recorded_expert_version(record)}, "
+    if expert.version != EXPERT_VERSION:
+        raise FilicError(f"{demos} was recorded by the scripted expert version {expert.version}, "
                          f"the rollouts would be labelled by version {EXPERT_VERSION} (it notices touch "
                          "differently): record the demonstrations again")
     differences = LoopProtocol.of(policy.config.extra).differences(loop)  # the rollouts run the recording's
@@ -198,7 +196,7 @@ def collect_dagger(out: Path, demos: Path, checkpoint: Path, episodes: int, seed
     if done < episodes:
         jobs = [RolloutJob(str(checkpoint), i, first_seed + i, profile, backend, image_hw, loop.estimator,
                            loop.friction_compensation,
-                           action_steps, recorded_expert_search(record), recorded_expert_overrides(record) or None)
+                           action_steps, expert.search, dict(expert.overrides) or None)
                 for i in range(done, episodes)]
         bar = progress(pool_results(run_relabelled_rollout, jobs, workers), desc="dagger", total=len(jobs))
         try:
