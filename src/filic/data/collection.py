@@ -16,6 +16,7 @@ from filic.data.protocol import LoopProtocol
 from filic.errors import FilicError
 
 COLLECTION_PATH = "meta/filic_collection.json"
+AGAIN = ": pass the same to resume or reuse it, or use another folder"  # what a protocol mismatch's error asks
 
 
 def collection_path(root: Path) -> Path:
@@ -87,7 +88,7 @@ class ExpertProtocol:
                  overrides: Mapping[str, Any] | None = None) -> str | None:
         """How this protocol differs from the settings given (None: that setting is not checked), in words that
         follow "was recorded" and say what to do; None where it does not."""
-        again = ": pass the same to resume or reuse it, or use another folder"
+        again = AGAIN
         if command_noise_m is not None and self.command_noise_m != command_noise_m:
             return (f"with --command-noise-mm {1000 * self.command_noise_m:g}, not {1000 * command_noise_m:g}"
                     f"{again}")
@@ -128,8 +129,7 @@ def check_protocol(root: Path, record: dict[str, Any], loop: LoopProtocol | Mapp
         raise FilicError(f"{root} was recorded {difference}")
     difference = LoopProtocol.of(record).mismatch(loop)
     if difference is not None:
-        raise FilicError(f"{root} was recorded {difference}: pass the same to resume or reuse it, or use another "
-                         "folder")
+        raise FilicError(f"{root} was recorded {difference}{AGAIN}")
 
 
 def _json_normal(value: Any) -> str:
