@@ -1,6 +1,6 @@
 """Successes by where the hole was drawn, per evaluated policy of a ``filic experiment table2 --hole-range-mm`` OUT.
 
-    python scripts/success_by_hole.py OUT [--bins 3] [--folder eval]
+    python scripts/success_by_hole.py OUT [--bins 3] [--folder eval] [--dataset D]
 
 Reads ``OUT/<folder>/<policy>/metrics.json`` (every policy evaluated there) and splits its trials into ``--bins``
 equal ranges of the hole's offset from its nominal centre (mm, the larger of |dx| and |dy|, between 0 and the
@@ -28,11 +28,14 @@ def main(argv: list[str]) -> int:
     parser.add_argument("out", type=Path)
     parser.add_argument("--bins", type=int, default=3)
     parser.add_argument("--folder", default="eval", help="the evaluations' folder in OUT (eval, eval_clock_held, ...)")
+    parser.add_argument("--dataset", type=Path, default=None,
+                        help="the recording OUT was trained on (default: OUT/dataset, or the one its metrics.json "
+                             "names); for an OUT of table2 --dataset D from before that was kept")
     args = parser.parse_args(argv)
     try:
         if args.bins < 1:
             raise FilicError("--bins must be at least 1")
-        record, evaluations = evaluated_trials(args.out, args.folder)
+        record, evaluations = evaluated_trials(args.out, args.folder, args.dataset)
         reach = LoopProtocol.of(record).hole_range_m
         edges = np.linspace(0.0, reach, args.bins + 1)
         ranges = " / ".join(f"{1000 * a:.0f}-{1000 * b:.0f}" for a, b in itertools.pairwise(edges))

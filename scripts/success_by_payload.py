@@ -1,6 +1,6 @@
 """Successes by the tool's payload, per evaluated policy of a ``filic experiment table2 --payload-g`` OUT.
 
-    python scripts/success_by_payload.py OUT [--bins 3] [--folder eval]
+    python scripts/success_by_payload.py OUT [--bins 3] [--folder eval] [--dataset D]
 
 Reads ``OUT/<folder>/<policy>/metrics.json`` (every policy evaluated there) and splits its trials into ``--bins``
 equal payload ranges between 0 and the recording's ``--payload-g``. A trial's payload is its own ``payload_kg``
@@ -21,7 +21,7 @@ import numpy as np
 
 from filic.data.protocol import LoopProtocol
 from filic.errors import FilicError
-from filic.eval.table2 import evaluated_trials, payload_ranges
+from filic.eval.table2 import evaluated_trials, payload_ranges, table2_dataset
 
 
 def seed_payloads(seeds: set[int], record: dict[str, Any]) -> dict[int, float]:
@@ -41,14 +41,17 @@ def main(argv: list[str]) -> int:
     parser.add_argument("out", type=Path)
     parser.add_argument("--bins", type=int, default=3)
     parser.add_argument("--folder", default="eval", help="the evaluations' folder in OUT (eval, eval_clock_held, ...)")
+    parser.add_argument("--dataset", type=Path, default=None,
+                        help="the recording OUT was trained on (default: OUT/dataset, or the one its metrics.json "
+                             "names); for an OUT of table2 --dataset D from before that was kept")
     args = parser.parse_args(argv)
     try:
         if args.bins < 1:
             raise FilicError("--bins must be at least 1")
-        record, evaluations = evaluated_trials(args.out, args.folder)
+        record, evaluations = evaluated_trials(args.out, args.folder, args.dataset)
         top = LoopProtocol.of(record).payload_kg
         if top <= 0:
-            raise FilicError(f"{args.out / 'dataset'} was recorded without a payload (--payload-g)")
+            raise FilicError(f"{args.dataset or table2_dataset(args.out)} was recorded without a payload (--payload-g)")
         edges, _ = payload_ranges([], top, args.bins)
         ranges = " / ".join(f"{1000 * a:.0f}-{1000 * b:.0f}" for a, b in itertools.pairwise(edges))
         print(f"successes per payload range ({ranges} g)")

@@ -69,3 +69,17 @@ def test_a_corrupt_evaluation_is_one_line(tmp_path: Path, capsys: pytest.Capture
     assert _script().main([str(out)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("success_by_hole: ") and "pos_ef" in err and len(err.splitlines()) == 1
+
+
+def test_an_out_trained_on_another_dataset_reads_that_recording(tmp_path: Path,
+                                                                capsys: pytest.CaptureFixture[str]) -> None:
+    """``table2 --dataset D``: OUT holds no recording of its own; its metrics.json names D, or ``--dataset D`` does."""
+    out = _out(tmp_path, 0.03)
+    shared = tmp_path / "shared"
+    (out / "dataset").rename(shared)
+    assert _script().main([str(out)]) == 2
+    assert "give --dataset D" in capsys.readouterr().err
+    assert _script().main([str(out), "--dataset", str(shared)]) == 0
+    (out / "metrics.json").write_text(json.dumps({"dataset": str(shared)}))
+    assert _script().main([str(out)]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == "pos: 2/4; 1/1 / 0/1 / 1/2; 0/2 / 2/2; 1/1 / 1/3"

@@ -21,7 +21,7 @@ def test_table2_with_two_seeds_trains_each_variant_twice_and_pools(tmp_path: Pat
             "--seeds", "2", "--workers", "1", "--no-ensemble-eval", "--image-size", "32x48"]
     assert cli_main(argv) == 0
     m = json.loads((out / "metrics.json").read_text())
-    assert m["seeds"] == 2
+    assert m["seeds"] == 2 and m["dataset"] == str(out / "dataset")  # what the analysis scripts read
     assert (m["train_jobs"], m["train_threads"]) == (3, threads_per_job(3))  # no CUDA here: side by side
     for v in ("pos", "pos_jt", "pos_ef"):
         assert m[v]["trials"] == 2 and len(m[v]["per_seed"]) == 2

@@ -287,11 +287,24 @@ def successes_by_payload(evals: dict[str, list[dict[str, Any]]], top_kg: float,
     return {"edges_kg": edges.tolist(), "results": results}
 
 
-def evaluated_trials(out: Path, folder: str = "eval") -> tuple[dict[str, Any], dict[str, list[dict[str, Any]]]]:
-    """A table2 OUT's recording record and, per policy evaluated in ``OUT/<folder>`` (its sub-folder's name), the
-    ``per_trial`` list of its ``metrics.json``. FilicError where OUT holds no FILIC recording or no evaluation."""
-    if not collection_path(out / "dataset").exists():
-        raise FilicError(f"{out / 'dataset'} holds no FILIC recording (is {out} a table2 OUT?)")
+def table2_dataset(out: Path) -> Path:
+    """The recording a table2 OUT trained on: ``OUT/dataset``, or the ``--dataset`` its ``metrics.json`` names."""
+    try:
+        named = json.loads((out / "metrics.json").read_text()).get("dataset")
+    except (OSError, json.JSONDecodeError, AttributeError):
+        named = None
+    return out / "dataset" if named is None or (out / "dataset").exists() else Path(named)
+
+
+def evaluated_trials(out: Path, folder: str = "eval",
+                     dataset: Path | None = None) -> tuple[dict[str, Any], dict[str, list[dict[str, Any]]]]:
+    """A table2 OUT's recording record (of ``dataset``, None: ``table2_dataset(out)``) and, per policy evaluated in
+    ``OUT/<folder>`` (its sub-folder's name), the ``per_trial`` list of its ``metrics.json``. FilicError where there
+    is no FILIC recording or no evaluation."""
+    root = table2_dataset(out) if dataset is None else dataset
+    if not collection_path(root).exists():
+        raise FilicError(f"{root} holds no FILIC recording (is {out} a table2 OUT? one trained on --dataset D: "
+                         "give --dataset D)")
     found = sorted((out / folder).glob("*/metrics.json"))
     if not found:
         raise FilicError(f"no evaluations in {out / folder}")
@@ -301,7 +314,7 @@ def evaluated_trials(out: Path, folder: str = "eval") -> tuple[dict[str, Any], d
             trials[path.parent.name] = json.loads(path.read_text())["per_trial"]
         except (json.JSONDecodeError, KeyError, TypeError) as e:
             raise FilicError(f"{path} is not an evaluation's metrics (no per_trial list): {e}") from None
-    return load_collection(out / "dataset"), trials
+    return load_collection(root), trials
 
 
 def _payload_lines(by_payload: dict[str, Any] | None) -> list[str]:
@@ -853,7 +866,8 @@ def run_table2(out: Path, preset: str, demos: int, trials: int, steps: int | Non
                                "cue_leakage_search_r2": leak_search,
                                "demonstration_landing_speed_mm_s": demo_landing,
                                "within_demonstration_time": within, "by_payload": by_payload,
-                               "paper": PAPER, "execution": "chunk", "action_steps": action_steps, "latent": latent,
+                               "paper": PAPER, "dataset": str(data_root), "execution": "chunk",
+                               "action_steps": action_steps, "latent": latent,
                                "eval_device": eval_device,
                                "with_temporal_ensembling": ensembled,
                                "comparisons_with_temporal_ensembling": ensembled_comparisons,
