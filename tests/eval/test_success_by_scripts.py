@@ -83,3 +83,42 @@ def test_an_out_trained_on_another_dataset_reads_that_recording(tmp_path: Path,
     (out / "metrics.json").write_text(json.dumps({"dataset": str(shared)}))
     assert _script().main([str(out)]) == 0
     assert capsys.readouterr().out.splitlines()[-1] == "pos: 2/4; 1/1 / 0/1 / 1/2; 0/2 / 2/2; 1/1 / 1/3"
+
+
+def _seed_out(root: Path, successes: dict[str, int], record: dict[str, object]) -> Path:
+    """A table2 OUT of one training seed: its recording's record and 4 trials per variant, the first ones won."""
+    (root / "dataset" / "meta").mkdir(parents=True)
+    (root / "dataset" / "meta" / "filic_collection.json").write_text(json.dumps(record))
+    for v, won in successes.items():
+        trials = [{"trial": i, "seed": i, "success": i < won, "time_s": 5.0, "peak_force_n": 10.0,
+                   "payload_kg": 0.1 + 0.25 * i} for i in range(4)]
+        (root / "eval" / v).mkdir(parents=True)
+        (root / "eval" / v / "metrics.json").write_text(json.dumps({"per_trial": trials}))
+    return root
+
+
+def test_seeds_run_as_separate_outs_pool_as_table2_pools_its_seeds(tmp_path: Path,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    record = {"episodes": 4, "attempts": [], "payload_kg": 1.0}
+    a = _seed_out(tmp_path / "s0", {"pos": 1, "pos_jt": 3, "pos_ef": 4}, record)
+    b = _seed_out(tmp_path / "s1", {"pos": 2, "pos_jt": 4, "pos_ef": 3}, record)
+    assert _script("pool_seeds").main([str(a), str(b), "--out", str(tmp_path / "pooled.md")]) == 0
+    text = capsys.readouterr().out
+    assert text == (tmp_path / "pooled.md").read_text()
+    assert "| EE position | 1/4 | 2/4 | 37.5% (13.7-69.4) | 68.0% |" in text
+    assert "| EE position + EE force | 4/4 | 3/4 | 87.5% (52.9-97.8) | 90.0% |" in text
+    assert "| pos_ef vs pos_jt | +0.0 (per seed +25, -25) |" in text and "| comparison | Mantel-Haenszel" in text
+    assert "| EE position | 2/2 (100%) | 1/4 (25%) | 0/2 (0%) |" in text  # payloads 0.1 | 0.35, 0.6 | 0.85 kg
+
+
+def test_pooling_outs_of_different_recordings_or_without_a_variant_is_one_line(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    a = _seed_out(tmp_path / "s0", {"pos": 1, "pos_jt": 3, "pos_ef": 4}, {"attempts": [], "payload_kg": 1.0})
+    b = _seed_out(tmp_path / "s1", {"pos": 2, "pos_jt": 4, "pos_ef": 3}, {"attempts": [], "payload_kg": 0.4})
+    c = _seed_out(tmp_path / "s2", {"pos": 2, "pos_jt": 4}, {"attempts": [], "payload_kg": 1.0})
+    assert _script("pool_seeds").main([str(a), str(b)]) == 2
+    assert "not all trained on one recording" in capsys.readouterr().err
+    assert _script("pool_seeds").main([str(a), str(c)]) == 2
+    assert f"no pos_ef evaluation in eval of {c}" in capsys.readouterr().err
+    assert _script("pool_seeds").main([str(a)]) == 2
+    assert "at least two" in capsys.readouterr().err

@@ -317,6 +317,37 @@ def evaluated_trials(out: Path, folder: str = "eval",
     return load_collection(root), trials
 
 
+def pooled_outs_report(outs: list[Path], folder: str = "eval", dataset: Path | None = None) -> str:
+    """Markdown: several table2 OUTs of one recording (``table2 --dataset D --seed K`` each) pooled as ``--seeds N``
+    pools its trainings: each OUT's successes, the pooled rates (Wilson), every comparison over the pooled trials
+    and stratified by OUT (one training seed each), and the successes by payload where the recording has one.
+    ``dataset``: the recording, for OUTs that neither hold nor name it (``evaluated_trials``). FilicError where an
+    OUT lacks a variant's evaluation or the OUTs trained on different recordings."""
+    if len(outs) < 2:
+        raise FilicError("give at least two table2 OUTs to pool")
+    records = [evaluated_trials(out, folder, None if (out / "dataset").exists() else dataset) for out in outs]
+    if any(record != records[0][0] for record, _ in records[1:]):
+        raise FilicError(f"{', '.join(map(str, outs))} were not all trained on one recording: pooling them would "
+                         "mix protocols")
+    evals: dict[str, list[dict[str, Any]]] = {}
+    for v in VARIANTS:
+        missing = [str(out) for out, (_, trials) in zip(outs, records, strict=True) if v not in trials]
+        if missing:
+            raise FilicError(f"no {v} evaluation in {folder} of {', '.join(missing)}")
+        evals[v] = [{"per_trial": trials[v], "successes": sum(bool(t["success"]) for t in trials[v]),
+                     "trials": len(trials[v])} for _, trials in records]
+    results = {v: pool_evaluations(evals[v]) for v in VARIANTS}
+    lines = [f"{len(outs)} table2 OUTs of one recording, pooled ({folder}): {', '.join(map(str, outs))}", "",
+             "| proprioceptive input | " + " | ".join(f"`{out.name}`" for out in outs) + " | pooled (95% Wilson CI) "
+             "| paper |", "|---|" + "---|" * len(outs) + "---|---|"]
+    for v in VARIANTS:
+        cells = " | ".join(f"{e['successes']}/{e['trials']}" for e in evals[v])
+        lines.append(f"| {LABELS[v]} | {cells} | {_rate_cell(results[v])} | {PAPER[v]:.1f}% |")
+    lines += ["", *_comparison_table("comparison, pooled", _comparisons(results))]
+    by_payload = successes_by_payload(evals, LoopProtocol.of(records[0][0]).payload_kg)
+    return "\n".join([*lines, *_payload_lines(by_payload)]) + "\n"
+
+
 def _payload_lines(by_payload: dict[str, Any] | None) -> list[str]:
     """The report's successes per payload range (``successes_by_payload``; nothing without a payload)."""
     if not by_payload:
