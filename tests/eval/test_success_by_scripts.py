@@ -122,3 +122,5 @@ def test_pooling_outs_of_different_recordings_or_without_a_variant_is_one_line(
     assert f"no pos_ef evaluation in eval of {c}" in capsys.readouterr().err
     assert _script("pool_seeds").main([str(a)]) == 2
     assert "at least two" in capsys.readouterr().err
+    assert _script("pool_seeds").main([str(a), str(tmp_path / "s0" / ".")]) == 2
+    assert "given twice" in capsys.readouterr().err

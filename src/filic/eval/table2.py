@@ -325,6 +325,8 @@ def pooled_outs_report(outs: list[Path], folder: str = "eval", dataset: Path | N
     OUT lacks a variant's evaluation or the OUTs trained on different recordings."""
     if len(outs) < 2:
         raise FilicError("give at least two table2 OUTs to pool")
+    if len({out.resolve() for out in outs}) < len(outs):
+        raise FilicError("an OUT is given twice: its trials would count twice")
     records = [evaluated_trials(out, folder, None if (out / "dataset").exists() else dataset) for out in outs]
     if any(record != records[0][0] for record, _ in records[1:]):
         raise FilicError(f"{', '.join(map(str, outs))} were not all trained on one recording: pooling them would "
