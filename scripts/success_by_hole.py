@@ -29,8 +29,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--bins", type=int, default=3)
     parser.add_argument("--folder", default="eval", help="the evaluations' folder in OUT (eval, eval_clock_held, ...)")
     parser.add_argument("--dataset", type=Path, default=None,
-                        help="the recording OUT was trained on (default: OUT/dataset, or the one its metrics.json "
-                             "names); for an OUT of table2 --dataset D from before that was kept")
+                        help="the recording OUT was trained on where OUT neither holds it (OUT/dataset) nor names it "
+                             "in its metrics.json: an OUT of table2 --dataset D from before that was kept")
     args = parser.parse_args(argv)
     try:
         if args.bins < 1:

@@ -42,8 +42,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--bins", type=int, default=3)
     parser.add_argument("--folder", default="eval", help="the evaluations' folder in OUT (eval, eval_clock_held, ...)")
     parser.add_argument("--dataset", type=Path, default=None,
-                        help="the recording OUT was trained on (default: OUT/dataset, or the one its metrics.json "
-                             "names); for an OUT of table2 --dataset D from before that was kept")
+                        help="the recording OUT was trained on where OUT neither holds it (OUT/dataset) nor names it "
+                             "in its metrics.json: an OUT of table2 --dataset D from before that was kept")
     args = parser.parse_args(argv)
     try:
         if args.bins < 1:
@@ -51,7 +51,7 @@ def main(argv: list[str]) -> int:
         record, evaluations = evaluated_trials(args.out, args.folder, args.dataset)
         top = LoopProtocol.of(record).payload_kg
         if top <= 0:
-            raise FilicError(f"{args.dataset or table2_dataset(args.out)} was recorded without a payload (--payload-g)")
+            raise FilicError(f"{table2_dataset(args.out, args.dataset)} was recorded without a payload (--payload-g)")
         edges, _ = payload_ranges([], top, args.bins)
         ranges = " / ".join(f"{1000 * a:.0f}-{1000 * b:.0f}" for a, b in itertools.pairwise(edges))
         print(f"successes per payload range ({ranges} g)")

@@ -88,19 +88,18 @@ class ExpertProtocol:
                  overrides: Mapping[str, Any] | None = None) -> str | None:
         """How this protocol differs from the settings given (None: that setting is not checked), in words that
         follow "was recorded" and say what to do; None where it does not."""
-        again = AGAIN
         if command_noise_m is not None and self.command_noise_m != command_noise_m:
             return (f"with --command-noise-mm {1000 * self.command_noise_m:g}, not {1000 * command_noise_m:g}"
-                    f"{again}")
+                    f"{AGAIN}")
         if command_noise_tau_s is not None and self.command_noise_tau_s != command_noise_tau_s:
-            return f"with --command-noise-tau-s {self.command_noise_tau_s:g}, not {command_noise_tau_s:g}{again}"
+            return f"with --command-noise-tau-s {self.command_noise_tau_s:g}, not {command_noise_tau_s:g}{AGAIN}"
         if version is not None and self.version != version:
             return (f"by the scripted expert version {self.version}, this version's is {version} (it notices touch "
                     "differently): record into a new folder")
         if search is not None and self.search != search:
-            return f"with --expert-search {self.search}, not {search}{again}"
+            return f"with --expert-search {self.search}, not {search}{AGAIN}"
         if overrides is not None and _json_normal(self.overrides) != _json_normal(overrides):
-            return f"with {expert_set_words(self.overrides)}, not {expert_set_words(overrides)}{again}"
+            return f"with {expert_set_words(self.overrides)}, not {expert_set_words(overrides)}{AGAIN}"
         return None
 
 

@@ -287,21 +287,24 @@ def successes_by_payload(evals: dict[str, list[dict[str, Any]]], top_kg: float,
     return {"edges_kg": edges.tolist(), "results": results}
 
 
-def table2_dataset(out: Path) -> Path:
-    """The recording a table2 OUT trained on: ``OUT/dataset``, or the ``--dataset`` its ``metrics.json`` names."""
+def table2_dataset(out: Path, fallback: Path | None = None) -> Path:
+    """The recording a table2 OUT trained on: ``OUT/dataset``, else the ``--dataset`` its ``metrics.json`` names,
+    else ``fallback`` (for OUTs of ``table2 --dataset D`` from before that was kept), else ``OUT/dataset``."""
+    if (out / "dataset").exists():
+        return out / "dataset"
     try:
         named = json.loads((out / "metrics.json").read_text()).get("dataset")
     except (OSError, json.JSONDecodeError, AttributeError):
         named = None
-    return out / "dataset" if named is None or (out / "dataset").exists() else Path(named)
+    return Path(named) if named is not None else fallback if fallback is not None else out / "dataset"
 
 
 def evaluated_trials(out: Path, folder: str = "eval",
                      dataset: Path | None = None) -> tuple[dict[str, Any], dict[str, list[dict[str, Any]]]]:
-    """A table2 OUT's recording record (of ``dataset``, None: ``table2_dataset(out)``) and, per policy evaluated in
+    """A table2 OUT's recording record (``table2_dataset(out, dataset)``) and, per policy evaluated in
     ``OUT/<folder>`` (its sub-folder's name), the ``per_trial`` list of its ``metrics.json``. FilicError where there
     is no FILIC recording or no evaluation."""
-    root = table2_dataset(out) if dataset is None else dataset
+    root = table2_dataset(out, dataset)
     if not collection_path(root).exists():
         raise FilicError(f"{root} holds no FILIC recording (is {out} a table2 OUT? one trained on --dataset D: "
                          "give --dataset D)")
@@ -327,7 +330,7 @@ def pooled_outs_report(outs: list[Path], folder: str = "eval", dataset: Path | N
         raise FilicError("give at least two table2 OUTs to pool")
     if len({out.resolve() for out in outs}) < len(outs):
         raise FilicError("an OUT is given twice: its trials would count twice")
-    records = [evaluated_trials(out, folder, None if (out / "dataset").exists() else dataset) for out in outs]
+    records = [evaluated_trials(out, folder, dataset) for out in outs]
     if any(record != records[0][0] for record, _ in records[1:]):
         raise FilicError(f"{', '.join(map(str, outs))} were not all trained on one recording: pooling them would "
                          "mix protocols")
