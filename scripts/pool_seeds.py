@@ -1,12 +1,14 @@
 """Pool table2 OUTs that trained further seeds on one recording (``table2 --dataset D --seed K``, one OUT each).
 
-    python scripts/pool_seeds.py OUT OUT [OUT ...] [--folder eval] [--dataset D] [--out REPORT.md]
+    python scripts/pool_seeds.py OUT OUT [OUT ...] [--folder eval] [--dataset D] [--across-recordings]
+                                 [--out REPORT.md]
 
 Prints (and with ``--out`` writes) markdown: each OUT's successes per variant, the pooled rates with Wilson
 intervals, every comparison over the pooled trials (Newcombe, Fisher) and stratified by OUT (Mantel-Haenszel, CMH,
 and a t interval with the trainings as the units), as ``table2 --seeds N`` reports its own seeds; and the successes
-by payload where the recording has one. The OUTs must share their recording (their trials are then the same
-seeded episodes).
+by payload where the recording has one. The OUTs must share their recording, or with ``--across-recordings`` their
+protocol (recordings made with other seeds, ``table2 --record-only --seed S``; each recording's pooled successes
+are added). Their trials are the same seeded episodes either way.
 """
 
 from __future__ import annotations
@@ -26,10 +28,12 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--dataset", type=Path, default=None,
                         help="the shared recording, for OUTs that neither hold it (OUT/dataset) nor name it in their "
                              "metrics.json (table2 runs from before that was kept)")
+    parser.add_argument("--across-recordings", action="store_true",
+                        help="pool OUTs trained on different recordings of one protocol (recorded with other seeds)")
     parser.add_argument("--out", type=Path, default=None, help="also write the markdown here")
     args = parser.parse_args(argv)
     try:
-        report = pooled_outs_report(args.outs, args.folder, args.dataset)
+        report = pooled_outs_report(args.outs, args.folder, args.dataset, args.across_recordings)
         if args.out is not None:
             args.out.write_text(report)
     except (FilicError, OSError, KeyError, ValueError, TypeError) as e:

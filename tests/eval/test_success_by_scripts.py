@@ -124,3 +124,29 @@ def test_pooling_outs_of_different_recordings_or_without_a_variant_is_one_line(
     assert "at least two" in capsys.readouterr().err
     assert _script("pool_seeds").main([str(a), str(tmp_path / "s0" / ".")]) == 2
     assert "given twice" in capsys.readouterr().err
+
+
+def test_outs_of_two_recordings_of_one_protocol_pool_with_across_recordings(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Recordings of one protocol made with other seeds differ in their seed and outcome only: pooled with
+    ``--across-recordings``, each recording's pooled successes added; a different protocol is still refused."""
+    protocol = {"episodes": 4, "payload_kg": 1.0, "expert_search": "spiral"}
+    a = _seed_out(tmp_path / "r0s0", {"pos": 1, "pos_jt": 3, "pos_ef": 4},
+                  {**protocol, "seed": 0, "attempts": [{"success": True}], "expert_success_rate": 1.0})
+    b = _seed_out(tmp_path / "r1s0", {"pos": 2, "pos_jt": 4, "pos_ef": 3},
+                  {**protocol, "seed": 1, "attempts": [], "expert_success_rate": 0.9, "seconds": 3.0})
+    c = _seed_out(tmp_path / "r1s1", {"pos": 0, "pos_jt": 2, "pos_ef": 4}, {})
+    (c / "dataset").rename(tmp_path / "gone")  # c trained on b's recording (table2 --dataset), named in metrics.json
+    (c / "metrics.json").write_text(json.dumps({"dataset": str(b / "dataset")}))
+    assert _script("pool_seeds").main([str(a), str(b), str(c)]) == 2
+    assert "--across-recordings" in capsys.readouterr().err
+    assert _script("pool_seeds").main([str(a), str(b), str(c), "--across-recordings"]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("3 table2 OUTs of 2 recordings of one protocol")
+    assert "| EE position + EE force | 4/4 | 3/4 | 4/4 | 91.7% " in text
+    assert f"| `{(a / 'dataset').resolve()}` (seed 0) | 1 | 1/4 (25.0%) | 3/4 (75.0%) | 4/4 (100.0%) |" in text
+    assert f"| `{(b / 'dataset').resolve()}` (seed 1) | 2 | 2/8 (25.0%) | 6/8 (75.0%) | 7/8 (87.5%) |" in text
+    d = _seed_out(tmp_path / "r2s0", {"pos": 1, "pos_jt": 1, "pos_ef": 1},
+                  {**protocol, "seed": 2, "attempts": [], "expert_search": "direct"})
+    assert _script("pool_seeds").main([str(a), str(d), "--across-recordings"]) == 2
+    assert "not all recorded with one protocol" in capsys.readouterr().err

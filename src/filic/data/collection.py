@@ -19,6 +19,12 @@ COLLECTION_PATH = "meta/filic_collection.json"
 AGAIN = ": pass the same to resume or reuse it, or use another folder"  # what a protocol mismatch's error asks
 
 
+# what a record says of the recording's own outcome, not of how it was made: two recordings of one protocol with
+# different seeds differ only here (``recording_protocol``)
+RECORDING_OUTCOMES = frozenset({"seed", "attempts", "attempts_total", "expert_success_rate", "corrective_episodes",
+                                "single_shot_episodes", "seconds"})
+
+
 def collection_path(root: Path) -> Path:
     """Where the record of the dataset at ``root`` lives."""
     return Path(root) / COLLECTION_PATH
@@ -36,6 +42,12 @@ def load_collection(root: Path) -> dict[str, Any]:
     if not isinstance(data, dict) or not isinstance(data.get("attempts"), list):
         raise FilicError(f"corrupt {path}: no attempts list")
     return data
+
+
+def recording_protocol(record: Mapping[str, Any]) -> dict[str, Any]:
+    """How a recording was made: its record without its seed and what that seed's demonstrations came to
+    (``RECORDING_OUTCOMES``). Two records of equal protocols describe recordings that differ only by chance."""
+    return {k: v for k, v in record.items() if k not in RECORDING_OUTCOMES}
 
 
 def camera_supersample_of(record: dict[str, Any]) -> int:

@@ -40,7 +40,14 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from filic.data.collection import ExpertProtocol, check_protocol, check_protocol_flags, collection_path, load_collection
+from filic.data.collection import (
+    ExpertProtocol,
+    check_protocol,
+    check_protocol_flags,
+    collection_path,
+    load_collection,
+    recording_protocol,
+)
 from filic.data.protocol import LoopProtocol, add_loop_flags, loop_flags
 from filic.errors import FilicError
 from filic.eval.demo_time import demonstration_end_times, split_successes
@@ -320,20 +327,28 @@ def evaluated_trials(out: Path, folder: str = "eval",
     return load_collection(root), trials
 
 
-def pooled_outs_report(outs: list[Path], folder: str = "eval", dataset: Path | None = None) -> str:
+def pooled_outs_report(outs: list[Path], folder: str = "eval", dataset: Path | None = None,
+                       across_recordings: bool = False) -> str:
     """Markdown: several table2 OUTs of one recording (``table2 --dataset D --seed K`` each) pooled as ``--seeds N``
     pools its trainings: each OUT's successes, the pooled rates (Wilson), every comparison over the pooled trials
     and stratified by OUT (one training seed each), and the successes by payload where the recording has one.
-    ``dataset``: the recording, for OUTs that neither hold nor name it (``evaluated_trials``). FilicError where an
-    OUT lacks a variant's evaluation or the OUTs trained on different recordings."""
+    ``dataset``: the recording, for OUTs that neither hold nor name it (``evaluated_trials``).
+    ``across_recordings``: the OUTs may have trained on different recordings of one protocol (records equal but for
+    their seeds and outcomes, ``recording_protocol``); the trials are the same seeded episodes whatever the
+    recording, and the report adds each recording's pooled successes. FilicError where an OUT lacks a variant's
+    evaluation or the OUTs trained on different recordings (with ``across_recordings``: of different protocols)."""
     if len(outs) < 2:
         raise FilicError("give at least two table2 OUTs to pool")
     if len({out.resolve() for out in outs}) < len(outs):
         raise FilicError("an OUT is given twice: its trials would count twice")
     records = [evaluated_trials(out, folder, dataset) for out in outs]
-    if any(record != records[0][0] for record, _ in records[1:]):
+    if across_recordings:
+        if any(recording_protocol(r) != recording_protocol(records[0][0]) for r, _ in records[1:]):
+            raise FilicError(f"{', '.join(map(str, outs))} were not all recorded with one protocol: pooling them "
+                             "would mix protocols")
+    elif any(record != records[0][0] for record, _ in records[1:]):
         raise FilicError(f"{', '.join(map(str, outs))} were not all trained on one recording: pooling them would "
-                         "mix protocols")
+                         "mix protocols (recordings of one protocol: --across-recordings)")
     evals: dict[str, list[dict[str, Any]]] = {}
     for v in VARIANTS:
         missing = [str(out) for out, (_, trials) in zip(outs, records, strict=True) if v not in trials]
@@ -342,15 +357,34 @@ def pooled_outs_report(outs: list[Path], folder: str = "eval", dataset: Path | N
         evals[v] = [{"per_trial": trials[v], "successes": sum(bool(t["success"]) for t in trials[v]),
                      "trials": len(trials[v])} for _, trials in records]
     results = {v: pool_evaluations(evals[v]) for v in VARIANTS}
-    lines = [f"{len(outs)} table2 OUTs of one recording, pooled ({folder}): {', '.join(map(str, outs))}", "",
+    recordings = [table2_dataset(out, dataset).resolve() for out in outs]
+    kinds = sorted(set(recordings), key=recordings.index)
+    lines = [f"{len(outs)} table2 OUTs of {_recordings_words(len(kinds))}, pooled ({folder}): "
+             f"{', '.join(map(str, outs))}", "",
              "| proprioceptive input | " + " | ".join(f"`{out.name}`" for out in outs) + " | pooled (95% Wilson CI) "
              "| paper |", "|---|" + "---|" * len(outs) + "---|---|"]
     for v in VARIANTS:
         cells = " | ".join(f"{e['successes']}/{e['trials']}" for e in evals[v])
         lines.append(f"| {LABELS[v]} | {cells} | {_rate_cell(results[v])} | {PAPER[v]:.1f}% |")
+    if len(kinds) > 1:
+        lines += ["", "Pooled by recording (its seed; the trainings on it):", "",
+                  "| recording | trainings | " + " | ".join(LABELS[v] for v in VARIANTS) + " |",
+                  "|---|---|" + "---|" * len(VARIANTS)]
+        for root in kinds:
+            mine = [i for i, r in enumerate(recordings) if r == root]
+            seed = records[mine[0]][0].get("seed")
+            pooled = []
+            for v in VARIANTS:
+                ok, n = sum(evals[v][i]["successes"] for i in mine), sum(evals[v][i]["trials"] for i in mine)
+                pooled.append(f"{ok}/{n} ({100 * ok / n:.1f}%)" if n else "0/0")
+            lines.append(f"| `{root}` (seed {seed}) | {len(mine)} | " + " | ".join(pooled) + " |")
     lines += ["", *_comparison_table("comparison, pooled", _comparisons(results))]
     by_payload = successes_by_payload(evals, LoopProtocol.of(records[0][0]).payload_kg)
     return "\n".join([*lines, *_payload_lines(by_payload)]) + "\n"
+
+
+def _recordings_words(n: int) -> str:
+    return "one recording" if n == 1 else f"{n} recordings of one protocol"
 
 
 def _payload_lines(by_payload: dict[str, Any] | None) -> list[str]:
