@@ -61,7 +61,9 @@ def test_between_seeds_interval_is_a_t_interval_and_needs_two_seeds():
     assert b["mean"] == pytest.approx(0.26 / 3)
     sd = np.std([0.18, -0.02, 0.10], ddof=1)
     assert b["ci95_high"] - b["mean"] == pytest.approx(4.302653 * sd / math.sqrt(3), rel=1e-5)
-    assert between_seeds_interval([0.3, -0.1]) == pytest.approx({"mean": 0.1, "ci95_low": -1.0, "ci95_high": 1.0})
+    assert between_seeds_interval([0.3, -0.1]) == pytest.approx({"mean": 0.1, "ci95_low": -1.0, "ci95_high": 1.0,
+                                                                 "sd": 0.4 / 2**0.5})
+    assert between_seeds_interval([0.04, 0.04])["sd"] == 0.0
     with pytest.raises(ValueError, match="two or more"):
         between_seeds_interval([0.1])
 

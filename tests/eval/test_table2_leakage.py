@@ -101,3 +101,16 @@ def test_comparisons_of_several_seeds_are_stratified_by_seed_in_the_report() -> 
     assert any("stratified by training seed" in x and "clock held" in x for x in held)
     single = {v: pool_evaluations([_eval([True] * 5 + [False] * 5)]) for v in ("pos", "pos_jt", "pos_ef")}
     assert "stratified" not in _comparisons(single)["pos_ef vs pos"] and _stratified_lines(_comparisons(single)) == []
+
+
+def test_trainings_with_one_and_the_same_difference_get_no_zero_width_interval() -> None:
+    from filic.eval.table2 import _comparisons, _stratified_lines, pool_evaluations
+
+    def pooled(*outcomes: int) -> dict:
+        return pool_evaluations([_eval([True] * k + [False] * (10 - k)) for k in outcomes])
+
+    # pos_ef vs pos +20 pp in both trainings (from different levels: the float differences are not bit-equal)
+    results = {"pos": pooled(6, 7), "pos_jt": pooled(6, 9), "pos_ef": pooled(8, 9)}
+    rows = {x.split(" |")[0]: x for x in _stratified_lines(_comparisons(results)) if x.startswith("| pos")}
+    assert rows["| pos_ef vs pos"].endswith("+20.0 (every training the same difference: no interval) |")
+    assert "no interval" not in rows["| pos_jt vs pos"]
