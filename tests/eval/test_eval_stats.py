@@ -64,6 +64,7 @@ def test_between_seeds_interval_is_a_t_interval_and_needs_two_seeds():
     assert between_seeds_interval([0.3, -0.1]) == pytest.approx({"mean": 0.1, "ci95_low": -1.0, "ci95_high": 1.0,
                                                                  "sd": 0.4 / 2**0.5})
     assert between_seeds_interval([0.04, 0.04])["sd"] == 0.0
+    assert between_seeds_interval([0.6 - 0.4, 0.9 - 0.7])["sd"] == 0.0  # equal but for rounding
     with pytest.raises(ValueError, match="two or more"):
         between_seeds_interval([0.1])
 

@@ -69,11 +69,14 @@ def stratified_comparison(strata: Sequence[tuple[int, int, int, int]]) -> dict[s
 def between_seeds_interval(differences: Sequence[float]) -> dict[str, float]:
     """Mean of per-training differences with a Student-t 95 % interval: the trainings, not the trials, as the
     units (wide with few seeds, as it should be; clipped to the possible -1..1), and their standard deviation
-    ``sd`` (0: the trainings agree, and the interval's zero width says nothing); needs two or more."""
+    ``sd`` (0 where the trainings agree, to float rounding: the interval's zero width then says nothing); needs two
+    or more."""
     k = len(differences)
     if k < 2:
         raise ValueError(f"a between-seeds interval needs two or more differences, got {k}")
     mean = sum(differences) / k
-    sd = math.sqrt(sum((d - mean) ** 2 for d in differences) / (k - 1))
+    # differences equal but for float rounding (s_b / n_b - s_a / n_a from different levels) agree exactly
+    sd = 0.0 if max(differences) - min(differences) <= 1e-12 else math.sqrt(
+        sum((d - mean) ** 2 for d in differences) / (k - 1))
     half = float(t.ppf(0.975, k - 1)) * sd / math.sqrt(k)
     return {"mean": mean, "ci95_low": max(mean - half, -1.0), "ci95_high": min(mean + half, 1.0), "sd": sd}

@@ -617,7 +617,7 @@ def _stratified_lines(comparisons: dict[str, dict[str, Any]], what: str = "") ->
              f"t 95% CI ({seeds} seeds) |", "|---|---|---|---|---|"]
     for name, c in rows:
         m, b = c["stratified"], c["between_seeds"]
-        spread = (f"({100 * b['ci95_low']:+.1f} to {100 * b['ci95_high']:+.1f})" if b.get("sd", 1.0) > 1e-9
+        spread = (f"({100 * b['ci95_low']:+.1f} to {100 * b['ci95_high']:+.1f})" if b.get("sd", 1.0) > 0
                   else "(every training the same difference: no interval)")
         lines.append(f"| {name} | {100 * m['difference']:+.1f} | {100 * m['ci95_low']:+.1f} to "
                      f"{100 * m['ci95_high']:+.1f} | {m['cmh_p']:.3f} | {100 * b['mean']:+.1f} {spread} |")
