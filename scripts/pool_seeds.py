@@ -1,14 +1,15 @@
 """Pool table2 OUTs that trained further seeds on one recording (``table2 --dataset D --seed K``, one OUT each).
 
     python scripts/pool_seeds.py OUT OUT [OUT ...] [--folder eval] [--dataset D] [--across-recordings]
-                                 [--out REPORT.md]
+                                 [--out REPORT.md] [--figure POOLED.png]
 
 Prints (and with ``--out`` writes) markdown: each OUT's successes per variant, the pooled rates with Wilson
 intervals, every comparison over the pooled trials (Newcombe, Fisher) and stratified by OUT (Mantel-Haenszel, CMH,
 and a t interval with the trainings as the units), as ``table2 --seeds N`` reports its own seeds; and the successes
-by payload where the recording has one. The OUTs must share their recording, or with ``--across-recordings`` their
-protocol (recordings made with other seeds, ``table2 --record-only --seed S``; each recording's pooled successes
-are added). Their trials are the same seeded episodes either way.
+by payload where the recording has one. ``--figure`` also draws each training's rates beside the pooled ones. The
+OUTs must share their recording, or with ``--across-recordings`` their protocol (recordings made with other seeds,
+``table2 --record-only --seed S``; each recording's pooled successes are added). Their trials are the same seeded
+episodes either way.
 """
 
 from __future__ import annotations
@@ -31,9 +32,14 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--across-recordings", action="store_true",
                         help="pool OUTs trained on different recordings of one protocol (recorded with other seeds)")
     parser.add_argument("--out", type=Path, default=None, help="also write the markdown here")
+    parser.add_argument("--figure", type=Path, default=None,
+                        help="also draw each training's success rates and the pooled ones in this PNG (the markdown "
+                             "links it by its name: put it beside --out)")
     args = parser.parse_args(argv)
     try:
-        report = pooled_outs_report(args.outs, args.folder, args.dataset, args.across_recordings)
+        if args.figure is not None and args.figure.suffix.lower() != ".png":
+            raise FilicError(f"--figure must name a .png file, got {args.figure}")
+        report = pooled_outs_report(args.outs, args.folder, args.dataset, args.across_recordings, args.figure)
         if args.out is not None:
             args.out.write_text(report)
     except (FilicError, OSError, KeyError, ValueError, TypeError) as e:

@@ -140,8 +140,13 @@ def test_outs_of_two_recordings_of_one_protocol_pool_with_across_recordings(
     (c / "metrics.json").write_text(json.dumps({"dataset": str(b / "dataset")}))
     assert _script("pool_seeds").main([str(a), str(b), str(c)]) == 2
     assert "--across-recordings" in capsys.readouterr().err
-    assert _script("pool_seeds").main([str(a), str(b), str(c), "--across-recordings"]) == 0
+    figure = tmp_path / "pooled.png"
+    assert _script("pool_seeds").main([str(a), str(b), str(c), "--across-recordings", "--figure", str(figure)]) == 0
     text = capsys.readouterr().out
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "![each training and the pooled rates](pooled.png)" in text
+    assert _script("pool_seeds").main([str(a), str(b), "--across-recordings", "--figure", str(tmp_path / "p.md")]) == 2
+    assert "must name a .png" in capsys.readouterr().err
     assert text.startswith("3 table2 OUTs of 2 recordings of one protocol")
     assert "| EE position + EE force | 4/4 | 3/4 | 4/4 | 91.7% " in text
     assert f"| `{(a / 'dataset').resolve()}` (seed 0) | 1 | 1/4 (25.0%) | 3/4 (75.0%) | 4/4 (100.0%) |" in text

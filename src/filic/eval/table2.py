@@ -328,15 +328,16 @@ def evaluated_trials(out: Path, folder: str = "eval",
 
 
 def pooled_outs_report(outs: list[Path], folder: str = "eval", dataset: Path | None = None,
-                       across_recordings: bool = False) -> str:
+                       across_recordings: bool = False, figure: Path | None = None) -> str:
     """Markdown: several table2 OUTs of one recording (``table2 --dataset D --seed K`` each) pooled as ``--seeds N``
     pools its trainings: each OUT's successes, the pooled rates (Wilson), every comparison over the pooled trials
     and stratified by OUT (one training seed each), and the successes by payload where the recording has one.
     ``dataset``: the recording, for OUTs that neither hold nor name it (``evaluated_trials``).
     ``across_recordings``: the OUTs may have trained on different recordings of one protocol (records equal but for
     their seeds and outcomes, ``recording_protocol``); the trials are the same seeded episodes whatever the
-    recording, and the report adds each recording's pooled successes. FilicError where an OUT lacks a variant's
-    evaluation or the OUTs trained on different recordings (with ``across_recordings``: of different protocols)."""
+    recording, and the report adds each recording's pooled successes. ``figure``: also draw each training's rates
+    and the pooled ones there (PNG, ``pooled_outs_figure``). FilicError where an OUT lacks a variant's evaluation or
+    the OUTs trained on different recordings (with ``across_recordings``: of different protocols)."""
     if len(outs) < 2:
         raise FilicError("give at least two table2 OUTs to pool")
     if len({out.resolve() for out in outs}) < len(outs):
@@ -380,7 +381,50 @@ def pooled_outs_report(outs: list[Path], folder: str = "eval", dataset: Path | N
             lines.append(f"| `{root}` (seed {seed}) | {len(mine)} | " + " | ".join(pooled) + " |")
     lines += ["", *_comparison_table("comparison, pooled", _comparisons(results))]
     by_payload = successes_by_payload(evals, LoopProtocol.of(records[0][0]).payload_kg)
+    if figure is not None:
+        pooled_outs_figure(figure, [out.name for out in outs], [kinds.index(r) for r in recordings], evals, results)
+        lines += ["", f"![each training and the pooled rates]({figure.name})"]
     return "\n".join([*lines, *_payload_lines(by_payload)]) + "\n"
+
+
+def pooled_outs_figure(path: Path, names: list[str], recording_of: list[int], evals: dict[str, list[dict[str, Any]]],
+                       results: dict[str, dict[str, Any]]) -> None:
+    """PNG: each training's success rate per variant (a marker per training, its colour its recording's, its shape
+    its place among that recording's trainings), the pooled rates with their Wilson 95 % intervals, and the paper's
+    Table II, so that the swings between trainings show beside the pooled figures."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    x = np.arange(len(VARIANTS))
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    colours = plt.get_cmap("tab10")
+    shapes = "o^vDPX*<>h"
+    spread = np.linspace(-0.3, 0.05, len(names)) if len(names) > 1 else np.full(1, -0.12)
+    for i, name in enumerate(names):
+        rates = [100 * evals[v][i]["successes"] / max(1, evals[v][i]["trials"]) for v in VARIANTS]
+        place = recording_of[:i].count(recording_of[i])
+        ax.plot(x + spread[i], rates, linestyle="none", marker=shapes[place % len(shapes)], ms=5, alpha=0.8,
+                color=colours(recording_of[i] % 10), label=name if len(names) <= 12 else None)
+    pooled = np.array([100 * results[v]["success_rate"] for v in VARIANTS])
+    low = [max(0.0, p - 100 * results[v]["ci95"][0]) for p, v in zip(pooled, VARIANTS, strict=True)]
+    high = [max(0.0, 100 * results[v]["ci95"][1] - p) for p, v in zip(pooled, VARIANTS, strict=True)]
+    ax.errorbar(x + 0.2, pooled, yerr=[low, high], fmt="s", color="black", capsize=5, ms=7,
+                label="pooled (Wilson 95 %)")
+    ax.plot(x + 0.32, [PAPER[v] for v in VARIANTS], "_", color="grey", ms=14, mew=3, label="paper, Table II")
+    ax.set_xticks(x, [LABELS[v] for v in VARIANTS], fontsize=8)
+    ax.set_ylabel("success rate (%)")
+    ax.set_ylim(0, 105)
+    recordings = len(set(recording_of))
+    ax.set_title(f"{len(names)} trainings on {recordings} recording{'s' * (recordings > 1)}: each training and "
+                 "pooled", fontsize=9)
+    ax.legend(fontsize=7, loc="lower right", ncol=2)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
 
 
 def _recordings_words(n: int) -> str:
