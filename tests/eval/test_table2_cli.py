@@ -159,6 +159,10 @@ def test_bar_chart_takes_no_successes(tmp_path: Path) -> None:
     _bar_chart(tmp_path / "t.png", results, "t", (("after", {"pos": rate(0), "pos_jt": rate(50), "pos_ef": rate(45)}),
                                                    ("skipped", None)))
     assert (tmp_path / "t.png").stat().st_size > 0
+    pooled = {v: {**r, "per_seed": [{"successes": 40, "trials": 50}, {"successes": 0, "trials": 50}]}
+              for v, r in results.items()}  # two trainings: a dot each on the pooled bar
+    _bar_chart(tmp_path / "pooled.png", pooled, "t")
+    assert (tmp_path / "pooled.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_ensembled_section_tests_the_variants_against_each_other() -> None:

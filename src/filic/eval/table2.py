@@ -464,7 +464,8 @@ def same_outcomes(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> int:
 
 def _bar_chart(path: Path, results: dict[str, dict[str, Any]], title: str,
                more: tuple[tuple[str, dict[str, dict[str, Any]] | None], ...] = ()) -> None:
-    """Our rates (Wilson 95 % bars) beside the paper's; ``more``: further (label, results) groups, None skipped."""
+    """Our rates (Wilson 95 % bars) beside the paper's; ``more``: further (label, results) groups, None skipped.
+    Pooled rates of several trainings (``per_seed``) also show each training's rate as a dot on their bar."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -480,7 +481,14 @@ def _bar_chart(path: Path, results: dict[str, dict[str, Any]], title: str,
         # clipped at 0: at 0 or N successes Wilson's bound equals the rate only up to rounding (1e-17)
         low = [max(0.0, 100 * (rates[v]["success_rate"] - rates[v]["ci95"][0])) for v in results]
         high = [max(0.0, 100 * (rates[v]["ci95"][1] - rates[v]["success_rate"])) for v in results]
-        ax.bar(x + (g - len(groups) / 2) * width, ours, width, yerr=[low, high], capsize=4, label=label)
+        at = x + (g - len(groups) / 2) * width
+        ax.bar(at, ours, width, yerr=[low, high], capsize=4, label=label)
+        for i, v in enumerate(results):
+            seeds = rates[v].get("per_seed") or []
+            if len(seeds) > 1:
+                dots = [100 * s["successes"] / max(1, s["trials"]) for s in seeds]
+                ax.plot(at[i] + np.linspace(-0.3, 0.3, len(dots)) * width, dots, ".", color="black", ms=4,
+                        label="each training" if g == 0 and i == 0 else None)
     ax.bar(x + len(groups) / 2 * width, [PAPER[v] for v in results], width, label="paper, Table II", alpha=0.6)
     ax.set_xticks(x, [LABELS[v] for v in results], fontsize=8)
     ax.set_ylabel("success rate (%)")
