@@ -274,6 +274,34 @@ def test_table2_record_only_records_with_the_flags_and_trains_nothing(tmp_path: 
     assert not (out / "report.md").exists()
 
 
+def test_a_named_protocol_records_with_its_flags_and_later_flags_override_them(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    import filic.teleop.collect as collect
+    from filic.eval import table2
+
+    calls: list[list[str]] = []
+    monkeypatch.setattr(collect, "main", lambda argv: calls.append(argv) or 0)
+    base = ["experiment", "table2", "--record-only", "--demos", "4"]
+    assert cli_main([*base, "--out", str(tmp_path / "a"), "--protocol", "payload"]) == 0
+    assert cli_main([*base, "--out", str(tmp_path / "b"), "--protocol=payload", "--payload-g", "400"]) == 0
+
+    def flag(argv: list[str], name: str) -> str:
+        return argv[argv.index(name) + 1]
+
+    assert {"--tare-load", "--load-feedforward", "--decouple-compliance"} <= set(calls[0])
+    assert [flag(calls[0], f) for f in ("--payload-g", "--block-height-mm", "--command-noise-tau-s",
+                                        "--expert-search")] == ["1000", "5", "0.5", "spiral"]
+    assert flag(calls[1], "--payload-g") == "400"
+    assert cli_main([*base, "--out", str(tmp_path / "c"), "--protocol", "nope"]) == 2
+    assert "unknown --protocol 'nope'; named protocols: spiral-clock, block-clock, payload" in capsys.readouterr().err
+    assert cli_main([*base, "--out", str(tmp_path / "c"), "--protocol", "payload", "--protocol", "block-clock"]) == 2
+    assert "give one --protocol" in capsys.readouterr().err
+    assert table2.expand_protocol(["--out", "X", "--protocol", "block-clock", "--set", "kl_weight=1"]) == [
+        *table2.PROTOCOLS["block-clock"][1], "--out", "X", "--set", "kl_weight=1"]
+    for name in table2.PROTOCOLS:  # every named protocol parses and passes the checks before any work
+        assert cli_main([*base, "--out", str(tmp_path / name), "--protocol", name]) == 0
+
+
 def test_table2_resumes_a_recording_with_its_expert_settings(tmp_path: Path,
                                                              monkeypatch: pytest.MonkeyPatch) -> None:
     """A partial recording made with ``filic collect --expert-set`` goes on with the same settings."""

@@ -25,6 +25,7 @@ friction feed-forward by default, both beyond the paper; ``--command-noise-mm 0 
 the paper's plain protocol, on which the open-loop execution (``--action-steps``) scored far lower here.
 ``--block-height-mm MM`` (beyond the paper) raises or lowers the block within +-MM per episode, in the
 demonstrations and the trials, so that the height where the peg meets the face is not known in advance.
+``--protocol NAME`` names the flags of a protocol the README's Table II measured (``PROTOCOLS``), e.g. ``payload``.
 
 Without CUDA the trainings run side by side, ``DEFAULT_CPU_TRAIN_JOBS`` processes with the cores shared out
 (``--train-jobs``, ``--train-threads``; ``filic.policy.side_by_side``); with CUDA one after another.
@@ -78,6 +79,45 @@ DEFAULT_ESTIMATOR = "inverse_dynamics"
 # out (filic.policy.side_by_side). With CUDA one at a time, each with the whole device.
 DEFAULT_CPU_TRAIN_JOBS = 3
 PAYLOAD_BINS = 3  # the report's payload ranges (--payload-g): equal thirds of 0..the recording's payload
+# Named protocols (``--protocol NAME``): the flags of the protocols the README's Table II rows measured, so that one
+# is a word instead of a line. Flags given after --protocol add to them or override them.
+PROTOCOLS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "spiral-clock": ("the blind spiral expert, the decoupled stiffness, the motion input and the episode clock "
+                     "(100 / 98 / 98 %, two seeds)",
+                     ("--expert-search", "spiral", "--decouple-compliance", "--set", "motion_ticks=5", "--set",
+                      "episode_time=true")),
+    "block-clock": ("the spiral expert, the decoupled stiffness and the clock on a block raised or lowered within "
+                    "+-5 mm (88.0 / 94.8 / 94.8 %, five seeds)",
+                    ("--expert-search", "spiral", "--decouple-compliance", "--block-height-mm", "5", "--set",
+                     "episode_time=true")),
+    "payload": ("block-clock with a 0-1000 g tool payload the twin does not know, the load tare, the load fed "
+                "forward and DART as a 0.5 s first-order process (90.6 / 93.7 / 97.4 %, seven trainings on two "
+                "recordings)",
+                ("--expert-search", "spiral", "--decouple-compliance", "--block-height-mm", "5", "--payload-g", "1000",
+                 "--tare-load", "--load-feedforward", "--command-noise-tau-s", "0.5", "--set", "episode_time=true")),
+}
+
+
+def expand_protocol(argv: list[str]) -> list[str]:
+    """``argv`` with ``--protocol NAME`` (or ``--protocol=NAME``) replaced by the named protocol's flags, put first so
+    that the other flags given add to them or override them; FilicError on an unknown name."""
+    out: list[str] = []
+    named: list[str] = []
+    i = 0
+    while i < len(argv):
+        arg = argv[i]
+        if arg == "--protocol" or arg.startswith("--protocol="):
+            name = arg.partition("=")[2] if "=" in arg else (argv[i + 1] if i + 1 < len(argv) else "")
+            i += 1 if "=" in arg else 2
+            if name not in PROTOCOLS:
+                raise FilicError(f"unknown --protocol {name!r}; named protocols: {', '.join(PROTOCOLS)}")
+            named.append(name)
+            continue
+        out.append(arg)
+        i += 1
+    if len(named) > 1:
+        raise FilicError(f"give one --protocol, not {len(named)} ({', '.join(named)})")
+    return [*PROTOCOLS[named[0]][1], *out] if named else out
 
 
 def default_train_jobs(trainings: int) -> int:
@@ -1118,6 +1158,11 @@ def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="filic experiment table2", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", required=True)
+    parser.add_argument("--protocol", metavar="NAME", choices=list(PROTOCOLS),
+                        help="a named protocol of the README's Table II, its flags first (later flags add to or "
+                             "override them): " + "; ".join(f"{name}: {' '.join(flags)}, {words}"
+                                                           for name, (words, flags) in PROTOCOLS.items()
+                                                           ).replace("%", "%%"))
     parser.add_argument("--preset", default="cpu", choices=["cpu", "paper"])
     parser.add_argument("--demos", type=int, default=150)
     parser.add_argument("--trials", type=int, default=50)
@@ -1175,7 +1220,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--no-clock-held-eval", action="store_true",
                         help="with policies that read the episode clock (--set episode_time=true), skip the "
                              "evaluation with the clock held at the longest demonstration's time (OUT/eval_clock_held)")
-    args = parser.parse_args(argv)
+    args = parser.parse_args(expand_protocol(argv) if "-h" not in argv and "--help" not in argv else argv)
     chunk = make_config(args.preset).chunk_size
     if not 1 <= args.action_steps <= chunk:
         raise FilicError(f"--action-steps must be in 1..{chunk} (the {args.preset} preset's chunk), "
