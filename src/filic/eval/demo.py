@@ -130,6 +130,9 @@ def _report(out: Path, m: dict[str, Any]) -> None:
         "## What to run next", "",
         "- `filic experiment table2 --out out/table2`: the paper's Table II ablation (150 demos, 3 variants, "
         "50 trials each).",
+        "- `filic experiment table2 --out out/table2_payload --protocol payload`: the same with a tool payload the "
+        "digital twin does not know and the estimator's load tare (beyond the paper), where this repository measured "
+        "the paper's ordering, pos_ef > pos_jt > pos (README, Table II).",
         "- `filic estimator static-load --out out/static` and `filic estimator dynamic --out out/dynamic`: the "
         "estimator against plant truth.",
         "- `filic bench estimator|control|policy --out out/bench`: speed figures.",
