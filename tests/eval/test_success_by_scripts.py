@@ -155,3 +155,36 @@ def test_outs_of_two_recordings_of_one_protocol_pool_with_across_recordings(
                   {**protocol, "seed": 2, "attempts": [], "expert_search": "direct"})
     assert _script("pool_seeds").main([str(a), str(d), "--across-recordings"]) == 2
     assert "not all recorded with one protocol" in capsys.readouterr().err
+
+
+def test_archived_outs_pool_as_the_outs_do_and_an_archive_is_never_overwritten(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``scripts/archive_outs.py`` keeps each OUT's metrics and evaluations and its recording's record once; pooling the
+    archive gives the OUTs' own report."""
+    protocol = {"episodes": 4, "payload_kg": 1.0, "expert_search": "spiral", "attempts": []}
+    a = _seed_out(tmp_path / "runs" / "r0s0", {"pos": 1, "pos_jt": 3, "pos_ef": 4}, {**protocol, "seed": 0})
+    b = _seed_out(tmp_path / "runs" / "r1s0", {"pos": 2, "pos_jt": 4, "pos_ef": 3}, {**protocol, "seed": 1})
+    c = _seed_out(tmp_path / "runs" / "r1s1", {"pos": 0, "pos_jt": 2, "pos_ef": 4}, {})
+    (c / "dataset").rename(tmp_path / "gone")  # c trained on b's recording (table2 --dataset)
+    for out, named in ((a, None), (b, None), (c, str(b / "dataset"))):
+        (out / "metrics.json").write_text(json.dumps({"dataset": named, "trials": 4}))
+    outs = [str(a), str(b), str(c)]
+    assert _script("pool_seeds").main([*outs, "--across-recordings"]) == 0
+    pooled = capsys.readouterr().out
+    dest = tmp_path / "archive"
+    assert _script("archive_outs").main([*outs, "--to", str(dest)]) == 0
+    assert sorted(p.name for p in dest.iterdir()) == ["r0s0", "r1s0", "r1s1", "recordings"]
+    assert sorted(p.name for p in (dest / "recordings").iterdir()) == ["r0s0", "r1s0"]  # c's is b's, kept once
+    capsys.readouterr()
+    archived = [str(dest / Path(out).name) for out in outs]
+    assert _script("pool_seeds").main([*archived, "--across-recordings"]) == 0
+    text = capsys.readouterr().out
+    assert text.split("\n", 1)[1] == pooled.split("\n", 1)[1].replace(str(a / "dataset"), str(
+        dest / "recordings" / "r0s0")).replace(str(b / "dataset"), str(dest / "recordings" / "r1s0"))
+    assert _script("archive_outs").main([*outs, "--to", str(dest)]) == 0  # the same files again: nothing changes
+    capsys.readouterr()
+    (b / "eval" / "pos" / "metrics.json").write_text(json.dumps({"per_trial": []}))
+    assert _script("archive_outs").main([str(b), "--to", str(dest)]) == 2
+    assert "exists with other contents" in capsys.readouterr().err
+    assert _script("archive_outs").main([str(tmp_path / "gone"), "--to", str(dest)]) == 2
+    assert "no metrics.json" in capsys.readouterr().err

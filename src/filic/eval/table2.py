@@ -335,15 +335,19 @@ def successes_by_payload(evals: dict[str, list[dict[str, Any]]], top_kg: float,
 
 
 def table2_dataset(out: Path, fallback: Path | None = None) -> Path:
-    """The recording a table2 OUT trained on: ``OUT/dataset``, else the ``--dataset`` its ``metrics.json`` names,
-    else ``fallback`` (for OUTs of ``table2 --dataset D`` from before that was kept), else ``OUT/dataset``."""
+    """The recording a table2 OUT trained on: ``OUT/dataset``, else the ``--dataset`` its ``metrics.json`` names (a
+    relative name: relative to the OUT where it exists there, as ``scripts/archive_outs.py`` writes it, else to the
+    working directory, as ``--dataset`` was given), else ``fallback`` (for OUTs of ``table2 --dataset D`` from before
+    that was kept), else ``OUT/dataset``."""
     if (out / "dataset").exists():
         return out / "dataset"
     try:
         named = json.loads((out / "metrics.json").read_text()).get("dataset")
     except (OSError, json.JSONDecodeError, AttributeError):
         named = None
-    return Path(named) if named is not None else fallback if fallback is not None else out / "dataset"
+    if named is None:
+        return fallback if fallback is not None else out / "dataset"
+    return out / named if not Path(named).is_absolute() and (out / named).exists() else Path(named)
 
 
 def evaluated_trials(out: Path, folder: str = "eval",
