@@ -27,6 +27,10 @@ ROUTES: dict[tuple[str, ...], tuple[str, str]] = {
     ),
     ("bench", "policy"): ("filic.policy.bench:main", "policy tick latency per preset and backend"),
     ("control", "faults"): ("filic.control.faults:main", "fault-injection suite of the inner loop"),
+    ("hardware", "hold"): (
+        "filic.hardware.bringup:main",
+        "bring-up: enable the arm, hold its pose, read the wrench estimate live (--sim: over a virtual CAN bus)",
+    ),
     ("collect",): ("filic.teleop.collect:main", "record demonstrations as a LeRobotDataset v3.0"),
     ("dagger",): ("filic.teleop.dagger:main", "the expert relabels a policy's rollouts (one DAgger round)"),
     ("dataset", "check"): ("filic.data.check:main", "validate a LeRobotDataset v3.0 folder"),

@@ -71,6 +71,15 @@ def progress(
     yield from tqdm(iterable, desc=desc, total=total, disable=disable, dynamic_ncols=True, leave=False)
 
 
+def progress_bar(total: int, desc: str, disable: bool | None = None) -> Any:
+    """A tqdm bar to update by hand (``update``, ``set_postfix_str``, ``close``), shown as ``progress`` shows its."""
+    from tqdm import tqdm
+
+    if disable is None:
+        disable = not (sys.stderr.isatty() or os.environ.get("FILIC_PROGRESS") == "1")
+    return tqdm(total=total, desc=desc, disable=disable, dynamic_ncols=True, leave=False)
+
+
 def summary(line: str) -> None:
     """The one-line summary every command prints at the end."""
     print(line, flush=True)
