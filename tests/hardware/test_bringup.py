@@ -33,7 +33,7 @@ def test_hold_on_the_simulated_arm_reads_a_push_through_the_can_path(tmp_path: P
     assert 5 <= pushed.sum() <= 12  # the middle third of 30 steps
     assert np.median(trace[pushed, 3]) > 6.0  # the estimate sees it, through the wire's quantisation
     assert np.median(np.abs(trace[~pushed, 3])) < 2.0
-    assert (out / "wrench.png").stat().st_size > 0
+    assert (out / "wrench.png").stat().st_size > 0 and (out / "hold.rrd").read_bytes()[:4] == b"RRF2"
 
 
 def test_a_push_above_the_force_limit_stops_and_holds(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

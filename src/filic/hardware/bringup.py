@@ -20,7 +20,7 @@ plant's true wrench is recorded beside the estimate.
 Writes:
 - ``OUT/trace.csv``: per 40 ms, the estimate (N, Nm, world frame, robot on environment), the truth in sim, and the
   hold;
-- ``OUT/wrench.png``;
+- ``OUT/wrench.png``, and ``OUT/hold.rrd`` (the same trace for the rerun viewer: ``rerun OUT/hold.rrd``);
 - ``OUT/metrics.json``: the timing, the lost replies, the holds, and the force figures.
 """
 
@@ -190,6 +190,25 @@ def _write(out: Path, rows: list[list[float]], sim: bool, metrics: dict[str, Any
     write_metrics(out, metrics)
     if rows:
         _plot(out / "wrench.png", np.array(rows), sim, metrics)
+        _rerun(out / "hold.rrd", np.array(rows), sim, metrics)
+
+
+def _rerun(path: Path, trace: np.ndarray, sim: bool, metrics: dict[str, Any]) -> None:
+    """The trace as a rerun recording (no viewer spawned): the estimate, the truth in sim, the holds as text."""
+    import rerun as rr
+
+    rec = rr.RecordingStream("filic_hardware_hold")
+    rec.save(path)
+    indexes = [rr.TimeColumn("time", duration=trace[:, 0])]
+    columns = [(f"estimate/{name}", k + 1) for k, name in enumerate(FIELDS[1:])]
+    columns += [(f"truth/{name.removeprefix('true_')}", 8 + k) for k, name in enumerate(TRUE_FIELDS)] if sim else []
+    for entity, k in columns:
+        rec.send_columns(entity, indexes=indexes, columns=rr.Scalars.columns(scalars=trace[:, k]))
+    for hold in metrics.get("holds", []):
+        rec.set_time("time", duration=float(hold["t_s"]))
+        rec.log("holds", rr.TextLog(f"holding: {hold['reason']}"))
+    rec.flush()
+    rec.disconnect()
 
 
 def _plot(path: Path, trace: np.ndarray, sim: bool, metrics: dict[str, Any]) -> None:
