@@ -10,7 +10,8 @@ It is the first thing to run on a real arm, before any policy. It checks four th
 The loop is the one policies run on (``filic.control.runtime.ControlLoop``, wall clock), with all of its safety
 layer: torque and joint limits, the watchdog, and the stop on an estimated force above ``--force-limit-n``. That
 stop holds the measured pose until the end of the run. The motors are disabled whatever happens: at the end, on
-Ctrl-C, or on an error.
+Ctrl-C, or on an error. Out of motor mode an arm without brakes falls, so start it resting in its rest pose (on its
+stops) or hold it up by hand at the end.
 
 ``--sim`` runs the same path on the simulated arm, the plant behind MIT motors on a python-can virtual bus
 (``filic.sim.motor_bus.PlantMotorBank``). Everything goes through the same codec, bus and driver code as on
