@@ -132,9 +132,11 @@ def test_outs_of_two_recordings_of_one_protocol_pool_with_across_recordings(
     ``--across-recordings``, each recording's pooled successes added; a different protocol is still refused."""
     protocol = {"episodes": 4, "payload_kg": 1.0, "expert_search": "spiral"}
     a = _seed_out(tmp_path / "r0s0", {"pos": 1, "pos_jt": 3, "pos_ef": 4},
-                  {**protocol, "seed": 0, "attempts": [{"success": True}], "expert_success_rate": 1.0})
+                  {**protocol, "seed": 0, "attempts": [{"success": True}], "expert_success_rate": 1.0,
+                   "dataset_size_mb": 14.8})
     b = _seed_out(tmp_path / "r1s0", {"pos": 2, "pos_jt": 4, "pos_ef": 3},
-                  {**protocol, "seed": 1, "attempts": [], "expert_success_rate": 0.9, "seconds": 3.0})
+                  {**protocol, "seed": 1, "attempts": [], "expert_success_rate": 0.9, "seconds": 3.0,
+                   "dataset_size_mb": 14.6})  # the video's size is an outcome too (forty-first session)
     c = _seed_out(tmp_path / "r1s1", {"pos": 0, "pos_jt": 2, "pos_ef": 4}, {})
     (c / "dataset").rename(tmp_path / "gone")  # c trained on b's recording (table2 --dataset), named in metrics.json
     (c / "metrics.json").write_text(json.dumps({"dataset": str(b / "dataset")}))

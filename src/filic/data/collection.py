@@ -22,7 +22,7 @@ AGAIN = ": pass the same to resume or reuse it, or use another folder"  # what a
 # what a record says of the recording's own outcome, not of how it was made: two recordings of one protocol with
 # different seeds differ only here (``recording_protocol``)
 RECORDING_OUTCOMES = frozenset({"seed", "attempts", "attempts_total", "expert_success_rate", "corrective_episodes",
-                                "single_shot_episodes", "seconds"})
+                                "single_shot_episodes", "seconds", "dataset_size_mb"})
 
 
 def collection_path(root: Path) -> Path:
