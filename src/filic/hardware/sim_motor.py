@@ -17,6 +17,7 @@ import threading
 from collections.abc import Mapping
 from dataclasses import dataclass
 from types import TracebackType
+from typing import Self
 
 import can
 
@@ -88,7 +89,44 @@ class SimMotor:
         return encode_reply(reply, self.spec.range, self.spec.reply_format)
 
 
-class SimMotorBank:
+class BusResponder:
+    """A background thread that answers frames on one python-can bus (the simulated motors' side of it).
+
+    Subclasses implement ``_run`` (loop until ``_stop`` is set, receiving on ``_bus``). Use as a context manager,
+    or call start() and stop()."""
+
+    def __init__(self, channel: str, interface: str, name: str) -> None:
+        self._stop = threading.Event()
+        self._bus = can.Bus(channel=channel, interface=interface)
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+
+    def start(self) -> Self:
+        # Free pending cyclic garbage here, not on the bank's thread: a collection there can meet a mujoco
+        # Renderer whose GL context belongs to this thread, and finalising it from the bank fails
+        # (EGL_BAD_ACCESS) after stalling the replies for 0.1-0.7 s, far past a reply timeout.
+        gc.collect()
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=1.0)
+        self._bus.shutdown()
+
+    def __enter__(self) -> Self:
+        return self.start()
+
+    def __exit__(
+        self, kind: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.stop()
+
+    def _run(self) -> None:
+        raise NotImplementedError
+
+
+class SimMotorBank(BusResponder):
     """Simulated motors for every id of a motor config, answering on ``channel`` from a background thread.
 
     Replies go out with arbitration id ``master_id``. ``reply_ids`` maps a motor id to the id it wrongly
@@ -114,9 +152,7 @@ class SimMotorBank:
         self._drop: dict[int, int] = {}
         self._silent: set[int] = set()
         self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._bus = can.Bus(channel=channel, interface=interface)
-        self._thread = threading.Thread(target=self._run, name="sim-motor-bank", daemon=True)
+        super().__init__(channel, interface, "sim-motor-bank")
 
     def drop_replies(self, motor_id: int, count: int = 1) -> None:
         """Fault: the motor acts on its next ``count`` frames but sends no reply."""
@@ -133,28 +169,6 @@ class SimMotorBank:
         with self._lock:
             m = self.motors[motor_id]
             return m.p, m.v, m.tau
-
-    def start(self) -> SimMotorBank:
-        # Free pending cyclic garbage here, not on the bank's thread: a collection there can meet a mujoco
-        # Renderer whose GL context belongs to this thread, and finalising it from the bank fails
-        # (EGL_BAD_ACCESS) after stalling the replies for 0.1-0.7 s, far past a reply timeout.
-        gc.collect()
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=1.0)
-        self._bus.shutdown()
-
-    def __enter__(self) -> SimMotorBank:
-        return self.start()
-
-    def __exit__(
-        self, kind: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.stop()
 
     def _run(self) -> None:
         while not self._stop.is_set():

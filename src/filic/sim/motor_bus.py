@@ -16,9 +16,7 @@ so a push down reads f_z > 0, as a hanging mass does).
 
 from __future__ import annotations
 
-import gc
 import threading
-from types import TracebackType
 
 import can
 import mujoco
@@ -27,12 +25,13 @@ import numpy as np
 from filic.errors import FilicError
 from filic.hardware.mit_codec import MotorReply, Special, decode_command, encode_reply, parse_special
 from filic.hardware.motor_spec import motor_specs
+from filic.hardware.sim_motor import BusResponder
 from filic.robots.config import TOOL_BODY
 from filic.robots.interface import MitCommand
 from filic.sim.plant import Plant
 
 
-class PlantMotorBank:
+class PlantMotorBank(BusResponder):
     """A Plant's joints as MIT motors on ``channel`` (one per motor id of the plant's robot config)."""
 
     def __init__(self, plant: Plant, channel: str, interface: str = "virtual", *, steps_per_round: int = 8,
@@ -54,9 +53,7 @@ class PlantMotorBank:
         self._push: tuple[np.ndarray, float, float] | None = None
         self._tool = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_BODY, TOOL_BODY)
         self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._bus = can.Bus(channel=channel, interface=interface)
-        self._thread = threading.Thread(target=self._run, name="plant-motor-bank", daemon=True)
+        super().__init__(channel, interface, "plant-motor-bank")
 
     @property
     def sim_time_s(self) -> float:
@@ -78,24 +75,6 @@ class PlantMotorBank:
         """The plant's true wrench now (6,; N and Nm about the TCP, world frame, robot on environment)."""
         with self._lock:
             return self.plant.true_wrench()
-
-    def start(self) -> PlantMotorBank:
-        gc.collect()  # as SimMotorBank: no collection of GL objects on the bank's thread
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=1.0)
-        self._bus.shutdown()
-
-    def __enter__(self) -> PlantMotorBank:
-        return self.start()
-
-    def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
-        self.stop()
 
     # -- the bank's thread -----------------------------------------------------------------------------
     def _run(self) -> None:
