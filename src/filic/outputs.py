@@ -64,20 +64,17 @@ def progress(
     iterable: Iterable[T], desc: str, total: int | None = None, disable: bool | None = None
 ) -> Iterator[T]:
     """A tqdm progress bar on stderr; silent when stderr is not a terminal unless FILIC_PROGRESS=1."""
+    yield from progress_bar(total, desc, disable, iterable)
+
+
+def progress_bar(total: int | None, desc: str, disable: bool | None = None, iterable: Iterable[T] | None = None) -> Any:
+    """A tqdm bar, shown as ``progress`` shows its; without ``iterable``, one to update by hand (``update``,
+    ``set_postfix_str``, ``close``)."""
     from tqdm import tqdm
 
     if disable is None:
         disable = not (sys.stderr.isatty() or os.environ.get("FILIC_PROGRESS") == "1")
-    yield from tqdm(iterable, desc=desc, total=total, disable=disable, dynamic_ncols=True, leave=False)
-
-
-def progress_bar(total: int, desc: str, disable: bool | None = None) -> Any:
-    """A tqdm bar to update by hand (``update``, ``set_postfix_str``, ``close``), shown as ``progress`` shows its."""
-    from tqdm import tqdm
-
-    if disable is None:
-        disable = not (sys.stderr.isatty() or os.environ.get("FILIC_PROGRESS") == "1")
-    return tqdm(total=total, desc=desc, disable=disable, dynamic_ncols=True, leave=False)
+    return tqdm(iterable, desc=desc, total=total, disable=disable, dynamic_ncols=True, leave=False)
 
 
 def summary(line: str) -> None:
