@@ -31,6 +31,10 @@ ROUTES: dict[tuple[str, ...], tuple[str, str]] = {
         "filic.hardware.bringup:main",
         "bring-up: enable the arm, hold its pose, read the wrench estimate live (--sim: over a virtual CAN bus)",
     ),
+    ("hardware", "run"): (
+        "filic.hardware.run_policy:main",
+        "a trained policy on the arm: cameras, the policy at 25 Hz, the inner loop in its own thread (--sim too)",
+    ),
     ("collect",): ("filic.teleop.collect:main", "record demonstrations as a LeRobotDataset v3.0"),
     ("dagger",): ("filic.teleop.dagger:main", "the expert relabels a policy's rollouts (one DAgger round)"),
     ("dataset", "check"): ("filic.data.check:main", "validate a LeRobotDataset v3.0 folder"),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -14,12 +15,29 @@ from filic.policy import checkpoint as ckpt
 from filic.policy.side_by_side import threads_per_job
 from filic.sim.tasks.peg_in_hole import BLOCK_TOP_M
 
+TWO_SEEDS = ["experiment", "table2", "--demos", "3", "--trials", "1", "--steps", "2", "--seeds", "2", "--workers", "1",
+             "--no-ensemble-eval", "--image-size", "32x48"]
 
-def test_table2_with_two_seeds_trains_each_variant_twice_and_pools(tmp_path: Path) -> None:
-    out = tmp_path / "t2"
-    argv = ["experiment", "table2", "--out", str(out), "--demos", "3", "--trials", "1", "--steps", "2",
-            "--seeds", "2", "--workers", "1", "--no-ensemble-eval", "--image-size", "32x48"]
-    assert cli_main(argv) == 0
+
+@pytest.fixture(scope="module")
+def two_seeds(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A finished two-seed table2 OUT at toy size; the tests that run it again copy it first."""
+    out = tmp_path_factory.mktemp("table2") / "t2"
+    assert cli_main([*TWO_SEEDS, "--out", str(out)]) == 0
+    return out
+
+
+def _copy(out: Path, to: Path) -> tuple[Path, list[str]]:
+    """A copy of a table2 OUT (its recording's path inside it rewritten) and the argv that runs it again."""
+    shutil.copytree(out, to)
+    metrics = json.loads((to / "metrics.json").read_text())
+    metrics["dataset"] = str(to / "dataset")
+    (to / "metrics.json").write_text(json.dumps(metrics))
+    return to, [*TWO_SEEDS, "--out", str(to)]
+
+
+def test_table2_with_two_seeds_trains_each_variant_twice_and_pools(two_seeds: Path) -> None:
+    out = two_seeds
     m = json.loads((out / "metrics.json").read_text())
     assert m["seeds"] == 2 and m["dataset"] == str(out / "dataset")  # what the analysis scripts read
     assert (m["train_jobs"], m["train_threads"]) == (3, threads_per_job(3))  # no CUDA here: side by side
@@ -44,6 +62,10 @@ def test_table2_with_two_seeds_trains_each_variant_twice_and_pools(tmp_path: Pat
     assert any(m[v]["successes"] < 2 for v in ("pos", "pos_jt", "pos_ef")) == ("How the failures ended" in report)
     assert len(m["invocations"]) == 1 and m["with_contact_search"] is None and "contact search" not in report
     assert m["with_clock_held"] is None and not (out / "eval_clock_held").exists()  # no clock to hold
+
+
+def test_table2_again_with_the_contact_search_reuses_the_trainings(two_seeds: Path, tmp_path: Path) -> None:
+    out, argv = _copy(two_seeds, tmp_path / "t2")
     # again with the contact search: the finished runs and evaluations are reused, each checkpoint evaluated again
     assert cli_main([*argv, "--contact-search-mm", "1.5"]) == 0
     m = json.loads((out / "metrics.json").read_text())
@@ -55,11 +77,15 @@ def test_table2_with_two_seeds_trains_each_variant_twice_and_pools(tmp_path: Pat
     report = (out / "report.md").read_text()
     assert "with the contact search (1.5 mm, beyond the paper)" in report and "comparison, with the search" in report
     assert "The same comparisons with the search stratified by training seed" in report
+
+
+def test_table2_again_with_a_drawn_latent_keeps_the_zero_latent_evaluations(two_seeds: Path, tmp_path: Path) -> None:
+    out, argv = _copy(two_seeds, tmp_path / "t2")
     # again with a drawn latent: evaluated apart (OUT/eval_latent_episode), the z = 0 evaluations kept
     zero = (out / "eval" / "pos" / "metrics.json").read_text()
     assert cli_main([*argv, "--latent", "episode"]) == 0
     m = json.loads((out / "metrics.json").read_text())
-    assert m["latent"] == "episode" and m["invocations"][2]["stages"]["train"] < 60
+    assert m["latent"] == "episode" and m["invocations"][1]["stages"]["train"] < 60
     drawn = json.loads((out / "eval_latent_episode" / "pos_ef_seed1" / "metrics.json").read_text())
     assert drawn["latent"] == "episode"
     assert (out / "eval" / "pos" / "metrics.json").read_text() == zero

@@ -67,3 +67,19 @@ def make_rig(airbot: RobotConfig, channel: str) -> Iterator[Callable[..., Rig]]:
         rig.bus.close()
         rig.listener.shutdown()
         rig.bank.stop()
+
+
+@pytest.fixture
+def plant_banks(monkeypatch: pytest.MonkeyPatch) -> list[Any]:
+    """Every ``PlantMotorBank`` a command starts during the test, in order (to check its motors afterwards)."""
+    from filic.sim import motor_bus
+
+    banks: list[motor_bus.PlantMotorBank] = []
+
+    class Recorded(motor_bus.PlantMotorBank):
+        def start(self) -> motor_bus.PlantMotorBank:
+            banks.append(self)
+            return super().start()
+
+    monkeypatch.setattr(motor_bus, "PlantMotorBank", Recorded)
+    return banks

@@ -6,13 +6,13 @@ from __future__ import annotations
 import csv
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 from filic.cli import main
 from filic.control.runtime import ControlLoop
-from filic.sim import motor_bus
 
 
 def _trace(out: Path) -> np.ndarray:
@@ -46,15 +46,8 @@ def test_a_push_above_the_force_limit_stops_and_holds(tmp_path: Path, capsys: py
 
 
 def test_the_motors_are_disabled_and_the_trace_kept_when_the_run_is_interrupted(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    banks: list[motor_bus.PlantMotorBank] = []
-
-    class Recorded(motor_bus.PlantMotorBank):
-        def start(self) -> motor_bus.PlantMotorBank:
-            banks.append(self)
-            return super().start()
-
-    monkeypatch.setattr(motor_bus, "PlantMotorBank", Recorded)
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, plant_banks: list[Any]) -> None:
+    banks = plant_banks
     real_step = ControlLoop.step_outer
     calls = []
 

@@ -25,6 +25,7 @@ import math
 import time
 from collections import deque
 from collections.abc import Callable
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Protocol, runtime_checkable
@@ -421,11 +422,19 @@ class ControlLoop:
         self.outer_ns.append(time.perf_counter_ns() - t0)
 
     # -- host rate -------------------------------------------------------------------------------------
-    def host_tick(self) -> None:
+    def host_tick(self, lock: AbstractContextManager[Any] | None = None) -> None:
         """One 4 ms host tick (plans first on an outer-tick boundary), then advance the clock.
 
+        ``lock`` (``filic.control.loop_thread``): held over the tick's work, released while it waits for the next
+        deadline, so that another thread can submit targets and observe between ticks.
         An exception from the robot (a driver error, a keyboard interrupt) disables the motors, then propagates.
         """
+        with lock if lock is not None else nullcontext():
+            self._tick_work()
+        self._advance()
+        self.tick += 1
+
+    def _tick_work(self) -> None:
         if not self.started:
             self.start()
         sub = self.tick % self.ticks_per_outer
@@ -449,8 +458,6 @@ class ControlLoop:
         self.host_ns.append(time.perf_counter_ns() - t0)
         for listener in self.tick_listeners:
             listener(self)
-        self._advance()
-        self.tick += 1
 
     def _emergency_stop(self) -> None:
         """An error escaped the host tick (e.g. the driver lost a motor): leave motor mode, best effort."""

@@ -33,7 +33,7 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -46,7 +46,10 @@ from filic.eval.failures import failure_summary
 from filic.eval.landing import LandingTracker, landing_summary
 from filic.eval.stats import wilson_interval
 from filic.outputs import prepare_out, progress, summary, write_metrics
-from filic.policy.configuration_filic import LATENT_MODES
+from filic.policy.configuration_filic import LATENT_MODES, FilicConfig
+
+if TYPE_CHECKING:
+    from filic.sim.env import EnvConfig
 
 EVAL_SEED = 100_000
 EXECUTION_MODES = ("chunk", "ensemble")
@@ -103,6 +106,22 @@ def resolve_action_steps(ensemble: bool, action_steps: int | None) -> int:
     return int(action_steps)
 
 
+def env_config_of(config: FilicConfig, profile: str = "default", image_hw: tuple[int, int] | None = None,
+                  estimator: str | None = None, friction_compensation: float | None = None,
+                  render: bool = True) -> EnvConfig:
+    """The peg-in-hole environment a policy was trained for: its recording's inner loop, estimator and task draws
+    (``estimator`` and ``friction_compensation`` None: as recorded), rendered as its training data were (at
+    ``image_hw``, default the policy's input size; checkpoints from before those settings saw point sampling and a
+    75 deg wrist camera)."""
+    from filic.sim.env import EnvConfig
+
+    height, width = image_hw or config.image_size
+    loop = LoopProtocol.of(config.extra).replace(estimator=estimator, friction_compensation=friction_compensation)
+    return EnvConfig(profile=profile, image_hw=(int(height), int(width)),
+                     camera_supersample=camera_supersample_of(config.extra), wrist_fovy_deg=wrist_fovy_of(config.extra),
+                     render=render, **loop.env_settings())
+
+
 def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
                   image_hw: tuple[int, int] | None = None,
                   estimator: str | None = None,
@@ -122,23 +141,14 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
            f"|{latent}|{clock_limit_s}|{device}")
     if _CACHE.get("key") != key:
         from filic.policy.inference import FilicPolicy
-        from filic.sim.env import EnvConfig, PegInHoleEnv
+        from filic.sim.env import PegInHoleEnv
 
         if _CACHE.get("env") is not None:  # close its renderer on this thread; left to the GC it may be freed
             _CACHE.pop("env").close()     # on another, where its GL context cannot be made current
 
         policy = FilicPolicy.load(checkpoint, backend=backend, ensemble=ensemble, action_steps=action_steps,
                                   latent=latent, clock_limit_s=clock_limit_s, device=device)
-        height, width = image_hw or policy.config.image_size
-        # render as the training data was rendered (checkpoints from before the settings saw point sampling and a
-        # 75 deg wrist camera)
-        supersample = camera_supersample_of(policy.config.extra)
-        # the loop, the estimator and the task's draws as trained, the estimator and feed-forward unless given
-        loop = LoopProtocol.of(policy.config.extra).replace(estimator=estimator,
-                                                            friction_compensation=friction_compensation)
-        env = PegInHoleEnv(EnvConfig(profile=profile, image_hw=(int(height), int(width)),
-                                     camera_supersample=supersample, wrist_fovy_deg=wrist_fovy_of(policy.config.extra),
-                                     **loop.env_settings()))
+        env = PegInHoleEnv(env_config_of(policy.config, profile, image_hw, estimator, friction_compensation))
         first, _ = env.reset(seed=0)
         policy.check_features({k: {"shape": list(np.shape(v))} for k, v in first.items()},
                               what="the peg-in-hole environment")

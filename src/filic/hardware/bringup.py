@@ -49,6 +49,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="filic hardware hold", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", required=True, help="output folder")
+    add_arm_arguments(parser)
+    parser.add_argument("--seconds", type=float, default=10.0, help="how long to hold (s, default 10)")
+    parser.add_argument("--estimator", default="inverse_dynamics",
+                        help="the wrench estimator (filic.estimation.estimators.METHODS; default the paper's)")
+    parser.add_argument("--push-n", type=float, default=None,
+                        help="--sim only: push the tool down with this force (N) in the run's middle third "
+                             "(default 10; 0: no push)")
+    return parser
+
+
+def add_arm_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options that reach an arm (shared by ``hardware hold`` and ``hardware run``): robot, bus, sim, limit."""
     parser.add_argument("--robot", default="airbot_play", help="robot config name or .toml path (its [motors])")
     parser.add_argument("--interface", default="socketcan",
                         help="python-can interface of the motor bus: socketcan (default), pcan, slcan, ...")
@@ -57,34 +69,56 @@ def build_parser() -> argparse.ArgumentParser:
                         help="CAN bitrate for interfaces that set it (pcan, slcan); socketcan's is `ip link`'s")
     parser.add_argument("--sim", action="store_true",
                         help="the simulated arm behind MIT motors on a virtual CAN bus instead of hardware")
-    parser.add_argument("--seconds", type=float, default=10.0, help="how long to hold (s, default 10)")
     parser.add_argument("--force-limit-n", type=float, default=40.0,
                         help="stop and hold the measured pose above this estimated force (N, default 40)")
-    parser.add_argument("--estimator", default="inverse_dynamics",
-                        help="the wrench estimator (filic.estimation.estimators.METHODS; default the paper's)")
     parser.add_argument("--reply-timeout-ms", type=float, default=None,
                         help="how long an exchange waits for the motors' replies (ms; default 3, with --sim 50)")
-    parser.add_argument("--push-n", type=float, default=None,
-                        help="--sim only: push the tool down with this force (N) in the run's middle third "
-                             "(default 10; 0: no push)")
     parser.add_argument("--profile", default="default",
                         help="--sim only: how the plant differs from the twin (filic.sim.profiles; default default)")
-    return parser
+
+
+def check_arm_arguments(args: argparse.Namespace) -> None:
+    """One-line errors for ``add_arm_arguments``'s values and ``--seconds``."""
+    if not (np.isfinite(args.seconds) and 0.0 < args.seconds <= 3600.0):
+        raise FilicError(f"--seconds must be in (0, 3600], got {args.seconds:g}")
+    if not (np.isfinite(args.force_limit_n) and args.force_limit_n > 0):
+        raise FilicError(f"--force-limit-n must be positive, got {args.force_limit_n:g}")
+    if args.reply_timeout_ms is not None and not (np.isfinite(args.reply_timeout_ms) and args.reply_timeout_ms > 0):
+        raise FilicError(f"--reply-timeout-ms must be positive, got {args.reply_timeout_ms:g}")
+    if not args.sim and args.profile != "default":
+        raise FilicError("--profile is for the simulated arm: add --sim")
+
+
+def open_arm(config: Any, args: argparse.Namespace, stack: ExitStack, bank: Any = None) -> Any:
+    """The arm's driver (``HardwareRobot``) on ``args``' bus, or on ``bank``'s virtual channel (``--sim``); the bus
+    closes when ``stack`` unwinds. Motors are not enabled yet."""
+    from filic.hardware.robot import HardwareRobot
+
+    if config.motors is None:
+        raise FilicError(f"robot {config.name!r} has no [motors] section in its config; cannot drive hardware")
+    timeout_s = (args.reply_timeout_ms / 1e3 if args.reply_timeout_ms is not None
+                 else SIM_REPLY_TIMEOUT_S if bank is not None else 0.003)
+    channel, interface = (bank.channel, bank.interface) if bank is not None else (args.channel, args.interface)
+    bus_kwargs = {"bitrate": args.bitrate} if args.bitrate is not None else None
+    robot = HardwareRobot.open(config, channel, interface, reply_timeout_s=timeout_s,
+                               enable_timeout_s=max(0.1, timeout_s), bus_kwargs=bus_kwargs)
+    stack.callback(robot.bus.close)
+    return robot
+
+
+def sim_channel() -> str:
+    """A fresh virtual CAN channel's name (``--sim``)."""
+    return f"filic-sim-{uuid.uuid4().hex}"
 
 
 def _check(args: argparse.Namespace) -> None:
     from filic.estimation.estimators import METHODS
 
-    if not (np.isfinite(args.seconds) and 0.0 < args.seconds <= 3600.0):
-        raise FilicError(f"--seconds must be in (0, 3600], got {args.seconds:g}")
-    if not (np.isfinite(args.force_limit_n) and args.force_limit_n > 0):
-        raise FilicError(f"--force-limit-n must be positive, got {args.force_limit_n:g}")
+    check_arm_arguments(args)
     if args.estimator not in METHODS:
         raise FilicError(f"unknown --estimator {args.estimator!r} (known: {', '.join(METHODS)})")
-    if args.reply_timeout_ms is not None and not (np.isfinite(args.reply_timeout_ms) and args.reply_timeout_ms > 0):
-        raise FilicError(f"--reply-timeout-ms must be positive, got {args.reply_timeout_ms:g}")
-    if not args.sim and (args.push_n is not None or args.profile != "default"):
-        raise FilicError("--push-n and --profile are for the simulated arm: add --sim")
+    if not args.sim and args.push_n is not None:
+        raise FilicError("--push-n is for the simulated arm: add --sim")
     if args.push_n is not None and not (np.isfinite(args.push_n) and 0.0 <= args.push_n <= 200.0):
         raise FilicError(f"--push-n must be 0..200 N, got {args.push_n:g}")
 
@@ -93,14 +127,9 @@ def hold(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     """Run the hold (see the module's docstring); returns the metrics (also written, with the trace, as it ends)."""
     from filic.control.runtime import ControlLoop, LoopConfig
     from filic.control.safety import SafetyConfig
-    from filic.hardware.robot import HardwareRobot
     from filic.robots.config import RobotConfig
 
     config = RobotConfig.load(args.robot)
-    if config.motors is None:
-        raise FilicError(f"robot {config.name!r} has no [motors] section in its config; cannot drive hardware")
-    timeout_s = (args.reply_timeout_ms / 1e3 if args.reply_timeout_ms is not None
-                 else SIM_REPLY_TIMEOUT_S if args.sim else 0.003)
     rows: list[list[float]] = []
     holds: list[tuple[float, str]] = []
     metrics: dict[str, Any] = {"robot": config.name, "sim": args.sim, "seconds_asked": args.seconds,
@@ -112,14 +141,8 @@ def hold(args: argparse.Namespace, out: Path) -> dict[str, Any]:
             from filic.sim.plant import Plant
 
             plant = Plant(config, profile=args.profile, scene=config.mjcf.parent / "scene.xml")
-            channel, interface = f"filic-hold-{uuid.uuid4().hex}", "virtual"
-            bank = stack.enter_context(PlantMotorBank(plant, channel, interface))
-        else:
-            channel, interface = args.channel, args.interface
-        bus_kwargs = {"bitrate": args.bitrate} if args.bitrate is not None else None
-        robot = HardwareRobot.open(config, channel, interface, reply_timeout_s=timeout_s,
-                                   enable_timeout_s=max(0.1, timeout_s), bus_kwargs=bus_kwargs)
-        stack.callback(robot.bus.close)
+            bank = stack.enter_context(PlantMotorBank(plant, sim_channel()))
+        robot = open_arm(config, args, stack, bank)
         loop = ControlLoop(config, robot, LoopConfig(estimator=args.estimator, clock="wall", ground_truth=False,
                                                      safety=SafetyConfig(force_limit_n=args.force_limit_n)))
         stack.callback(_disable, loop)  # runs before the bus closes (the stack unwinds last in, first out)

@@ -96,6 +96,7 @@ class BusResponder:
     or call start() and stop()."""
 
     def __init__(self, channel: str, interface: str, name: str) -> None:
+        self.channel, self.interface = channel, interface
         self._stop = threading.Event()
         self._bus = can.Bus(channel=channel, interface=interface)
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)

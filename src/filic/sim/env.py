@@ -63,6 +63,20 @@ def wrist_fovy_of_robot(robot: str = "airbot_play") -> float:
     return float(model.cam_fovy[cam])
 
 
+def loop_observation(obs: Observation) -> dict[str, np.ndarray]:
+    """The dataset's non-image observation keys (float32) of one loop observation (the module's docstring);
+    ``observation.wrench_true`` is zeros where the loop had no ground truth."""
+    return {
+        "observation.state": obs.ee_pos.astype(np.float32),
+        "observation.effort": obs.tau.astype(np.float32),
+        "observation.wrench": obs.wrench.astype(np.float32),
+        "observation.wrench_true": (obs.true_wrench if obs.true_wrench is not None else np.zeros(6)).astype(
+            np.float32),
+        "observation.joint_pos": obs.q.astype(np.float32),
+        "observation.joint_vel": obs.v.astype(np.float32),
+    }
+
+
 class PegInHoleEnv(gym.Env):
     """The paper's simulated peg-in-hole, one policy step = 40 ms of the dual loop."""
 
@@ -108,25 +122,32 @@ class PegInHoleEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        self._rng = np.random.default_rng(seed)
-
-        mujoco.mj_resetData(self.plant.model, self.plant.data)
-        self.plant.reseed(0 if seed is None else seed)
-        hole = self.task.reset(self._rng)
-        self.plant.set_joint_state(self.q_start)
-        self.loop = ControlLoop(self.robot, self.plant,
-                                LoopConfig(estimator=self.cfg.estimator, calibration=self.calibration,
-                                           friction_compensation=self.cfg.friction_compensation,
-                                           estimator_stiction=self.cfg.estimator_stiction,
-                                           compliance_decoupling=self.cfg.compliance_decoupling,
-                                           tare_load_body=TOOL_BODY if self.cfg.tare_load else None,
-                                           settle_ticks=self._settle_ticks(),
-                                           load_feedforward=self.cfg.load_feedforward))
+        hole = self.reset_task(seed)
+        self.loop = ControlLoop(self.robot, self.plant, self.loop_config())
         obs = self.loop.start()
         self.steps = 0
         return self._observe(obs), {"hole_xy": hole, "block_top_m": self.task.block_top,
                                     "payload_kg": self.task.payload_kg, "tare_load_kg": self.loop.estimator.load_kg,
                                     "success": False}
+
+    def reset_task(self, seed: int | None) -> np.ndarray:
+        """The episode's draws without its loop: the plant reset and reseeded, the task's hole (and block, payload)
+        drawn from ``seed``, the arm at the start pose at rest; the hole's centre (m, world x y)."""
+        self._rng = np.random.default_rng(seed)
+        mujoco.mj_resetData(self.plant.model, self.plant.data)
+        self.plant.reseed(0 if seed is None else seed)
+        hole = self.task.reset(self._rng)
+        self.plant.set_joint_state(self.q_start)
+        return hole
+
+    def loop_config(self) -> LoopConfig:
+        """The inner loop this environment runs (estimator, calibration, decoupling, load tare and feed-forward)."""
+        return LoopConfig(estimator=self.cfg.estimator, calibration=self.calibration,
+                          friction_compensation=self.cfg.friction_compensation,
+                          estimator_stiction=self.cfg.estimator_stiction,
+                          compliance_decoupling=self.cfg.compliance_decoupling,
+                          tare_load_body=TOOL_BODY if self.cfg.tare_load else None,
+                          settle_ticks=self._settle_ticks(), load_feedforward=self.cfg.load_feedforward)
 
     def _settle_ticks(self) -> int | None:
         """The loop's hold before the tare (host ticks) for ``tare_settle_s``; None: LoopConfig's default."""
@@ -147,15 +168,7 @@ class PegInHoleEnv(gym.Env):
         return self._observe(obs), float(success), success, truncated, info
 
     def _observe(self, obs: Observation) -> dict[str, np.ndarray]:
-        out: dict[str, np.ndarray] = {
-            "observation.state": obs.ee_pos.astype(np.float32),
-            "observation.effort": obs.tau.astype(np.float32),
-            "observation.wrench": obs.wrench.astype(np.float32),
-            "observation.wrench_true": (obs.true_wrench if obs.true_wrench is not None else np.zeros(6)).astype(
-                np.float32),
-            "observation.joint_pos": obs.q.astype(np.float32),
-            "observation.joint_vel": obs.v.astype(np.float32),
-        }
+        out = loop_observation(obs)
         if self.cameras is not None:
             for name, frame in self.cameras.render(self.plant.data).items():
                 out[f"observation.images.{name}"] = frame

@@ -76,6 +76,12 @@ class PlantMotorBank(BusResponder):
         with self._lock:
             return self.plant.true_wrench()
 
+    def snapshot(self, data: mujoco.MjData) -> None:
+        """Copy the plant's present state into ``data`` (an MjData of the plant's model): render or judge it there,
+        outside the bank's lock, while the plant runs on."""
+        with self._lock:
+            mujoco.mj_copyData(data, self.plant.model, self.plant.data)
+
     # -- the bank's thread -----------------------------------------------------------------------------
     def _run(self) -> None:
         while not self._stop.is_set():

@@ -1,0 +1,354 @@
+"""``filic hardware run``: a trained policy on an arm. Cameras and the 25 Hz policy in the main thread, the
+250 Hz inner loop in its own (``filic.control.loop_thread``), the motors over CAN.
+
+What happens, in order:
+1. the policy loads and its inputs are checked against the cameras given (``--camera NAME=SOURCE``, one per
+   camera the policy reads; ``filic.hardware.cameras``);
+2. the motors are enabled, the arm holds its pose with gravity feed-forward, the estimator tares (touch nothing),
+   with the inner loop the policy's demonstrations ran (estimator, load tare and feed-forward, decoupling);
+3. the arm moves to the task's start pose (``--start-tcp``, default the policy's training start) at
+   ``--start-speed-mm-s``;
+4. each 40 ms: the newest frames and observation in, one policy tick, its target to the loop. A tick whose
+   frames are stale submits nothing (the loop's watchdog holds the arm once commands are late); a tick that
+   overruns 40 ms is counted, and the next starts at once rather than catching up;
+5. at ``--seconds``, on Ctrl-C or on any error the ticks stop and the motors are disabled. Out of motor mode an
+   arm without brakes falls: hold it, or end near its rest.
+
+The safety layer is the loop's (torque and joint limits, target rate limits, the watchdog, the stop above
+``--force-limit-n`` of estimated force, which holds the measured pose to the end of the run).
+
+``--sim`` runs the same path on the simulated peg-in-hole: the plant (with the task's hole, block and payload
+drawn from ``--seed``) behind MIT motors on a python-can virtual bus, the cameras rendered from a copy of its
+state each tick unless ``--camera`` gives sources, the run ended at the insertion. On hardware, nothing judges
+success: the run ends at ``--seconds``.
+
+Writes ``OUT/trace.csv`` (per policy tick: the EE position, the target, the estimated force, the hold, the tick's
+inference time; in sim the true force), ``OUT/run.png`` and ``OUT/metrics.json`` (policy timing, loop timing, lost
+replies, holds, and in sim the outcome).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import math
+import os
+import time
+from contextlib import ExitStack
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from filic.errors import FilicError
+from filic.hardware.bringup import add_arm_arguments, check_arm_arguments, open_arm, sim_channel
+from filic.hardware.cameras import parse_camera
+from filic.outputs import prepare_out, progress_bar, summary, write_metrics
+
+FIELDS = ("t_s", "x_m", "y_m", "z_m", "target_x_m", "target_y_m", "target_z_m", "fx_n", "fy_n", "fz_n",
+          "holding", "inference_ms", "frames_stale")
+TRUE_FIELDS = ("true_fx_n", "true_fy_n", "true_fz_n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="filic hardware run", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--checkpoint", required=True, help="the policy: a run folder or a checkpoint step folder")
+    parser.add_argument("--out", required=True, help="output folder")
+    add_arm_arguments(parser)
+    parser.add_argument("--camera", action="append", default=[], metavar="NAME=SOURCE",
+                        help="a camera the policy reads: its name (eye_arm, eye_side) and a V4L2 device "
+                             "(/dev/video0) or a video file; once per camera (with --sim: instead of rendering)")
+    parser.add_argument("--camera-size", default="640x480",
+                        help="the V4L2 capture size WxH (default 640x480; the policy resizes)")
+    parser.add_argument("--camera-fps", type=float, default=30.0, help="the V4L2 frame rate (default 30)")
+    parser.add_argument("--max-frame-age-ms", type=float, default=200.0,
+                        help="a frame older than this is stale: the tick submits nothing (ms, default 200)")
+    parser.add_argument("--seconds", type=float, default=None,
+                        help="how long the policy runs (s of wall time; default the task's 12 s episode)")
+    parser.add_argument("--start-tcp", default=None, metavar="X,Y,Z",
+                        help="the pose (m, base frame) to move to before the policy starts (default the task's)")
+    parser.add_argument("--start-speed-mm-s", type=float, default=30.0,
+                        help="how fast to move there (mm/s, default 30)")
+    parser.add_argument("--backend", default="auto", help="inference backend: torch, onnx or auto (default)")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="inference threads (default: the CPU's cores less one, which the inner loop keeps)")
+    parser.add_argument("--seed", type=int, default=0, help="--sim only: the episode's draws (hole, block, payload)")
+    return parser
+
+
+def _parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise FilicError(f"--camera-size is WxH, e.g. 640x480, got {text!r}") from None
+    if not (16 <= w <= 4096 and 16 <= h <= 4096):
+        raise FilicError(f"--camera-size must be 16..4096 per side, got {text!r}")
+    return w, h
+
+
+def _parse_tcp(text: str) -> np.ndarray:
+    try:
+        tcp = np.array([float(x) for x in text.split(",")])
+    except ValueError:
+        raise FilicError(f"--start-tcp is X,Y,Z in m, got {text!r}") from None
+    if tcp.shape != (3,) or not np.all(np.isfinite(tcp)):
+        raise FilicError(f"--start-tcp is three finite numbers X,Y,Z in m, got {text!r}")
+    return tcp
+
+
+def _check(args: argparse.Namespace) -> None:
+    if args.seconds is None:
+        args.seconds = 12.0
+    check_arm_arguments(args)
+    if not args.sim and args.seed != 0:
+        raise FilicError("--seed is for the simulated arm: add --sim")
+    if not args.sim and not args.camera:
+        raise FilicError("a policy on hardware needs its cameras: --camera eye_arm=/dev/videoN --camera "
+                         "eye_side=/dev/videoM")
+    if not (np.isfinite(args.max_frame_age_ms) and args.max_frame_age_ms > 0):
+        raise FilicError(f"--max-frame-age-ms must be positive, got {args.max_frame_age_ms:g}")
+    if not (np.isfinite(args.start_speed_mm_s) and 0 < args.start_speed_mm_s <= 200):
+        raise FilicError(f"--start-speed-mm-s must be in (0, 200], got {args.start_speed_mm_s:g}")
+    if not (np.isfinite(args.camera_fps) and 0 < args.camera_fps <= 240):
+        raise FilicError(f"--camera-fps must be in (0, 240], got {args.camera_fps:g}")
+    if args.threads is not None and not 1 <= args.threads <= 256:
+        raise FilicError(f"--threads must be 1..256, got {args.threads}")
+    for spec in args.camera:
+        parse_camera(spec)
+    args.camera_size = _parse_size(args.camera_size)
+    args.start_tcp = None if args.start_tcp is None else _parse_tcp(args.start_tcp)
+
+
+class _SimScene:
+    """``--sim``: the peg-in-hole plant behind a virtual CAN bus, rendered and judged from copies of its state."""
+
+    def __init__(self, policy: Any, args: argparse.Namespace, stack: ExitStack) -> None:
+        import mujoco
+
+        from filic.eval.rollout import env_config_of
+        from filic.sim.env import PegInHoleEnv
+        from filic.sim.motor_bus import PlantMotorBank
+
+        self.env = PegInHoleEnv(env_config_of(policy.config, args.profile, render=not args.camera))
+        stack.callback(self.env.close)
+        self.hole_xy = self.env.reset_task(args.seed)
+        self.bank = stack.enter_context(PlantMotorBank(self.env.plant, sim_channel()))
+        self.data = mujoco.MjData(self.env.plant.model)
+        self.loop_config = self.env.loop_config()
+
+    def observe(self) -> tuple[dict[str, np.ndarray], bool, np.ndarray]:
+        """The rendered frames (none with --camera sources), whether the peg is in, and the true wrench."""
+        self.bank.snapshot(self.data)
+        frames = ({} if self.env.cameras is None else
+                  {f"observation.images.{k}": v for k, v in self.env.cameras.render(self.data).items()})
+        tcp = self.data.site_xpos[self.env.plant.tcp_site]
+        return frames, self.env.task.success(tcp), self.bank.true_wrench()
+
+
+def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
+    """Run the policy on the arm (see the module's docstring); returns the metrics (also written, with the trace)."""
+    from filic.control.loop_thread import LoopThread
+    from filic.control.runtime import ControlLoop
+    from filic.control.safety import SafetyConfig
+    from filic.hardware.cameras import CameraSet, StaleFrame
+    from filic.policy.inference import FilicPolicy
+    from filic.robots.config import RobotConfig
+    from filic.sim.env import loop_observation
+    from filic.sim.tasks.peg_in_hole import PegInHoleConfig
+
+    threads = args.threads if args.threads is not None else max(1, (os.cpu_count() or 2) - 1)
+    policy = FilicPolicy.load(args.checkpoint, backend=args.backend, num_threads=threads)
+    config = RobotConfig.load(args.robot)
+    names = [k.removeprefix("observation.images.") for k in policy.config.camera_keys]
+    rows: list[list[float]] = []
+    holds: list[tuple[float, str]] = []
+    sources = dict(parse_camera(c) for c in args.camera)
+    metrics: dict[str, Any] = {"checkpoint": str(args.checkpoint), "variant": policy.variant, "robot": config.name,
+                               "sim": args.sim, "seconds_asked": args.seconds, "threads": threads,
+                               "force_limit_n": args.force_limit_n, "cameras": sources or "rendered"}
+    infer_ms: list[float] = []
+    counts = {"ticks": 0, "late_ticks": 0, "stale_ticks": 0}
+    with ExitStack() as stack:
+        cameras = None
+        if args.camera:
+            given = sorted(sources)
+            if given != sorted(names):
+                raise FilicError(f"the {policy.variant} policy reads the cameras {', '.join(names)}; --camera gave "
+                                 f"{', '.join(given)}")
+            cameras = stack.enter_context(CameraSet(args.camera, args.camera_size, args.camera_fps,
+                                                    args.max_frame_age_ms / 1e3))
+        scene = _SimScene(policy, args, stack) if args.sim else None
+        robot = open_arm(config, args, stack, scene.bank if scene is not None else None)
+        base = scene.loop_config if scene is not None else _hardware_loop_config(policy)
+        cfg = dataclasses.replace(base, clock="wall", ground_truth=False,
+                                  safety=SafetyConfig(force_limit_n=args.force_limit_n))
+        thread = stack.enter_context(LoopThread(ControlLoop(config, robot, cfg)))
+        period = 1.0 / policy.fps
+        t_wall = time.perf_counter()
+        obs = thread.start()
+        start = args.start_tcp if args.start_tcp is not None else np.array(PegInHoleConfig().start_tcp_m)
+        metrics["start_move_s"] = _move_to(thread, obs.ee_pos, start, args.start_speed_mm_s / 1e3, period)
+        steps = max(1, round(args.seconds * policy.fps))
+        policy.reset(seed=args.seed)
+        bar = progress_bar(steps, "policy")
+        stack.callback(bar.close)
+        success_tick: int | None = None
+        truth = np.zeros(6)
+        try:
+            deadline = t_policy = time.perf_counter()
+            for k in range(steps):
+                if time.perf_counter() - t_policy >= args.seconds:  # late ticks: the wall clock ends the run
+                    break
+                obs = thread.observe()
+                frames: dict[str, np.ndarray] = {}
+                if scene is not None:
+                    frames, inserted, truth = scene.observe()
+                    if inserted:
+                        success_tick = k
+                        break
+                stale = False
+                try:
+                    if cameras is not None:
+                        frames = cameras.frames()
+                except StaleFrame:
+                    stale = True
+                    counts["stale_ticks"] += 1
+                t0 = time.perf_counter()
+                target = np.full(3, np.nan)
+                if not stale:
+                    target = policy.act({**loop_observation(obs), **frames})[:3]
+                    thread.submit(target)
+                infer_ms.append((time.perf_counter() - t0) * 1e3)
+                counts["ticks"] += 1
+                rows.append([obs.t, *obs.ee_pos, *target, *obs.wrench[:3], float(obs.holding is not None),
+                             infer_ms[-1], float(stale), *(truth[:3] if scene is not None else ())])
+                if obs.holding and (not holds or holds[-1][1] != obs.holding):
+                    holds.append((obs.t, obs.holding))
+                bar.set_postfix_str(f"|F| {np.linalg.norm(obs.wrench[:3]):5.1f} N"
+                                    + (f", holding: {obs.holding}" if obs.holding else ""), refresh=False)
+                bar.update()
+                deadline += period
+                wait = deadline - time.perf_counter()
+                if wait > 0:
+                    time.sleep(wait)
+                else:  # over the 40 ms: start the next tick now, do not catch up
+                    counts["late_ticks"] += 1
+                    deadline = time.perf_counter()
+        finally:
+            loop = thread.loop
+            thread.close()
+            metrics.update(_figures(loop, robot, rows, holds, infer_ms, counts, time.perf_counter() - t_wall))
+            if scene is not None:
+                metrics.update(seed=args.seed, success=success_tick is not None,
+                               time_s=None if success_tick is None else success_tick / policy.fps,
+                               hole_xy_m=[float(x) for x in scene.hole_xy])
+            _write(out, rows, scene is not None, metrics)
+    if thread.error is not None:
+        raise FilicError(f"the control loop stopped: {thread.error}")
+    return metrics
+
+
+def _hardware_loop_config(policy: Any) -> Any:
+    """The inner loop of the policy's demonstrations, on hardware: the estimator, decoupling, load tare and feed-
+    forward as recorded; no calibration (the sim's came from the plant) and no friction feed-forward without one."""
+    from filic.control.runtime import LoopConfig
+    from filic.data.protocol import LoopProtocol
+    from filic.robots.config import TOOL_BODY
+
+    protocol = LoopProtocol.of(policy.config.extra)
+    settle = None if protocol.tare_settle_s is None else max(1, round(protocol.tare_settle_s * LoopConfig.host_hz))
+    return LoopConfig(estimator=protocol.estimator, compliance_decoupling=protocol.compliance_decoupling,
+                      tare_load_body=TOOL_BODY if protocol.tare_load else None,
+                      load_feedforward=protocol.load_feedforward, settle_ticks=settle)
+
+
+def _move_to(thread: Any, here: np.ndarray, goal: np.ndarray, speed_m_s: float, period: float) -> float:
+    """Ramp the target from ``here`` to ``goal`` (m, world) at ``speed_m_s``, then hold it 0.5 s; seconds taken."""
+    t0 = time.perf_counter()
+    n = max(1, math.ceil(float(np.linalg.norm(goal - here)) / (speed_m_s * period)))
+    deadline = t0
+    for i in range(1, n + 1 + round(0.5 / period)):
+        thread.submit(here + (goal - here) * min(1.0, i / n))
+        deadline += period
+        time.sleep(max(0.0, deadline - time.perf_counter()))
+    return time.perf_counter() - t0
+
+
+def _figures(loop: Any, robot: Any, rows: list[list[float]], holds: list[tuple[float, str]], infer_ms: list[float],
+             counts: dict[str, int], wall_s: float) -> dict[str, Any]:
+    jitter = loop.jitter()
+    figures: dict[str, Any] = {
+        "policy_ticks": counts["ticks"], "late_policy_ticks": counts["late_ticks"],
+        "stale_frame_ticks": counts["stale_ticks"], "wall_s": wall_s, "host_ticks": loop.tick,
+        "seconds_run": rows[-1][0] - rows[0][0] if rows else 0.0,
+        "period_error_us_median": jitter.period_error_us_median, "period_error_us_p99": jitter.period_error_us_p99,
+        "period_error_us_max": jitter.period_error_us_max,
+        "overruns": jitter.overruns, "lost_replies": robot.lost_replies.tolist(),
+        "tau_ff_clamps": robot.tau_ff_clamps, "holds": [{"t_s": t, "reason": r} for t, r in holds],
+        "safety_counts": dict(loop.safety.counts),
+    }
+    if infer_ms:
+        figures["inference_ms_median"] = float(np.median(infer_ms))
+        figures["inference_ms_p95"] = float(np.percentile(infer_ms, 95))
+    if rows:
+        force = np.linalg.norm(np.array(rows)[:, 7:10], axis=1)
+        figures["force_norm_n_max"] = float(force.max())
+    return figures
+
+
+def _write(out: Path, rows: list[list[float]], sim: bool, metrics: dict[str, Any]) -> None:
+    with (out / "trace.csv").open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow([*FIELDS, *(TRUE_FIELDS if sim else ())])
+        writer.writerows([[f"{x:.6g}" for x in row] for row in rows])
+    write_metrics(out, metrics)
+    if rows:
+        _plot(out / "run.png", np.array(rows), sim, metrics)
+
+
+def _plot(path: Path, trace: np.ndarray, sim: bool, metrics: dict[str, Any]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.0, 5.0), sharex=True)
+    t = trace[:, 0]
+    for k, (axis, colour) in enumerate(zip("xyz", ("tab:red", "tab:green", "tab:blue"), strict=True)):
+        top.plot(t, 1e3 * (trace[:, 1 + k] - trace[0, 1 + k]), color=colour, lw=1.2, label=f"EE {axis}")
+        top.plot(t, 1e3 * (trace[:, 4 + k] - trace[0, 1 + k]), color=colour, lw=0.8, ls=":", label=f"target {axis}")
+        bottom.plot(t, trace[:, 7 + k], color=colour, lw=1.2, label=f"estimated f_{axis}")
+        if sim:
+            bottom.plot(t, trace[:, 13 + k], color=colour, lw=0.8, ls="--", label=f"true f_{axis}")
+    for hold in metrics.get("holds", []):
+        for ax in (top, bottom):
+            ax.axvline(hold["t_s"], color="black", lw=0.8, ls=":")
+        bottom.text(hold["t_s"], bottom.get_ylim()[1], f" {hold['reason']}", fontsize=7, va="top")
+    top.set_ylabel("from the first tick (mm, world)")
+    bottom.set_ylabel("force, robot on environment (N)")
+    bottom.set_xlabel("time since the tare (s)")
+    outcome = ("" if "success" not in metrics else
+               f"; inserted at {metrics['time_s']:.2f} s" if metrics["success"] else "; not inserted")
+    top.set_title(f"filic hardware run ({'simulated arm over a virtual CAN bus' if sim else 'hardware'}; "
+                  f"{metrics['variant']}{outcome})", fontsize=9)
+    for ax in (top, bottom):
+        ax.legend(fontsize=6, ncol=3)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str]) -> int:
+    args = build_parser().parse_args(argv)
+    _check(args)
+    out = prepare_out(args.out)
+    m = run(args, out)
+    outcome = ("" if not args.sim else
+               f"; inserted at {m['time_s']:.2f} s" if m["success"] else "; not inserted")
+    summary(f"hardware run: {m['policy_ticks']} policy ticks, inference {m.get('inference_ms_median', 0):.1f} ms "
+            f"median, {m['late_policy_ticks']} late, {m['stale_frame_ticks']} with stale frames; host loop "
+            f"{m['overruns']} overruns, lost replies {sum(m['lost_replies'])}{outcome} -> {out}")
+    return 0
