@@ -128,6 +128,7 @@ def test_an_interrupt_disables_the_motors_and_keeps_the_trace(
     (["--sim", "--camera-size", "640"], "--camera-size is WxH"),
     (["--sim", "--start-tcp", "0.3,0"], "--start-tcp is three finite numbers"),
     (["--sim", "--seconds", "-1"], "--seconds must be in"),
+    (["--sim", "--device", "tpu"], "the policy's device must be one of cpu, cuda"),
 ])
 def test_bad_input_is_a_one_line_error(policy_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                        argv: list[str], message: str) -> None:
@@ -184,6 +185,21 @@ def test_a_fault_inside_a_tick_disables_the_motors_and_reaches_the_caller(arm_ov
         with pytest.raises(FilicError, match="the control loop stopped: RuntimeError: motor 3 vanished"):
             thread.observe()
         assert not robot.enabled and not bank.enabled.any()
+
+
+def test_a_start_that_fails_after_enabling_leaves_the_motors_disabled(arm_over_can) -> None:  # type: ignore[no-untyped-def]
+    from filic.control.safety import StaleReading
+
+    config, robot, bank = arm_over_can
+
+    def no_reading():  # type: ignore[no-untyped-def]
+        raise StaleReading((0,), "no reply")
+
+    robot.read = no_reading
+    with pytest.raises(FilicError, match="no reading from the robot at start"):
+        with LoopThread(ControlLoop(config, robot, LoopConfig(clock="wall", ground_truth=False))) as thread:
+            thread.start()
+    assert not robot.enabled and not bank.enabled.any()
 
 
 def test_a_loop_thread_needs_the_wall_clock() -> None:

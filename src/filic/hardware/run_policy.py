@@ -72,6 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--start-speed-mm-s", type=float, default=30.0,
                         help="how fast to move there (mm/s, default 30)")
     parser.add_argument("--backend", default="auto", help="inference backend: torch, onnx or auto (default)")
+    parser.add_argument("--device", default="auto",
+                        help="where the policy runs: auto (default: cuda where torch sees a GPU), cpu or cuda")
     parser.add_argument("--threads", type=int, default=None,
                         help="inference threads (default: the CPU's cores less one, which the inner loop keeps)")
     parser.add_argument("--seed", type=int, default=0, help="--sim only: the episode's draws (hole, block, payload)")
@@ -99,6 +101,8 @@ def _parse_tcp(text: str) -> np.ndarray:
 
 
 def _check(args: argparse.Namespace) -> None:
+    from filic.eval.rollout import check_device
+
     if args.seconds is None:
         args.seconds = 12.0
     check_arm_arguments(args)
@@ -117,6 +121,7 @@ def _check(args: argparse.Namespace) -> None:
         raise FilicError(f"--threads must be 1..256, got {args.threads}")
     for spec in args.camera:
         parse_camera(spec)
+    args.device = check_device(args.device)
     args.camera_size = _parse_size(args.camera_size)
     args.start_tcp = None if args.start_tcp is None else _parse_tcp(args.start_tcp)
 
@@ -158,15 +163,16 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     from filic.sim.env import loop_observation
     from filic.sim.tasks.peg_in_hole import PegInHoleConfig
 
+    device = args.device
     threads = args.threads if args.threads is not None else max(1, (os.cpu_count() or 2) - 1)
-    policy = FilicPolicy.load(args.checkpoint, backend=args.backend, num_threads=threads)
+    policy = FilicPolicy.load(args.checkpoint, backend=args.backend, num_threads=threads, device=device)
     config = RobotConfig.load(args.robot)
     names = [k.removeprefix("observation.images.") for k in policy.config.camera_keys]
     rows: list[list[float]] = []
     holds: list[tuple[float, str]] = []
     sources = dict(parse_camera(c) for c in args.camera)
     metrics: dict[str, Any] = {"checkpoint": str(args.checkpoint), "variant": policy.variant, "robot": config.name,
-                               "sim": args.sim, "seconds_asked": args.seconds, "threads": threads,
+                               "sim": args.sim, "seconds_asked": args.seconds, "device": device, "threads": threads,
                                "force_limit_n": args.force_limit_n, "cameras": sources or "rendered"}
     infer_ms: list[float] = []
     counts = {"ticks": 0, "late_ticks": 0, "stale_ticks": 0}
@@ -187,16 +193,16 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
         thread = stack.enter_context(LoopThread(ControlLoop(config, robot, cfg)))
         period = 1.0 / policy.fps
         t_wall = time.perf_counter()
-        obs = thread.start()
-        start = args.start_tcp if args.start_tcp is not None else np.array(PegInHoleConfig().start_tcp_m)
-        metrics["start_move_s"] = _move_to(thread, obs.ee_pos, start, args.start_speed_mm_s / 1e3, period)
         steps = max(1, round(args.seconds * policy.fps))
-        policy.reset(seed=args.seed)
-        bar = progress_bar(steps, "policy")
-        stack.callback(bar.close)
         success_tick: int | None = None
         truth = np.zeros(6)
         try:
+            obs = thread.start()
+            start = args.start_tcp if args.start_tcp is not None else np.array(PegInHoleConfig().start_tcp_m)
+            metrics["start_move_s"] = _move_to(thread, obs.ee_pos, start, args.start_speed_mm_s / 1e3, period)
+            policy.reset(seed=args.seed)
+            bar = progress_bar(steps, "policy")
+            stack.callback(bar.close)
             deadline = t_policy = time.perf_counter()
             for k in range(steps):
                 if time.perf_counter() - t_policy >= args.seconds:  # late ticks: the wall clock ends the run
@@ -215,15 +221,16 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
                 except StaleFrame:
                     stale = True
                     counts["stale_ticks"] += 1
-                t0 = time.perf_counter()
-                target = np.full(3, np.nan)
+                target, tick_ms = np.full(3, np.nan), math.nan
                 if not stale:
+                    t0 = time.perf_counter()
                     target = policy.act({**loop_observation(obs), **frames})[:3]
+                    tick_ms = (time.perf_counter() - t0) * 1e3
+                    infer_ms.append(tick_ms)
                     thread.submit(target)
-                infer_ms.append((time.perf_counter() - t0) * 1e3)
                 counts["ticks"] += 1
                 rows.append([obs.t, *obs.ee_pos, *target, *obs.wrench[:3], float(obs.holding is not None),
-                             infer_ms[-1], float(stale), *(truth[:3] if scene is not None else ())])
+                             tick_ms, float(stale), *(truth[:3] if scene is not None else ())])
                 if obs.holding and (not holds or holds[-1][1] != obs.holding):
                     holds.append((obs.t, obs.holding))
                 bar.set_postfix_str(f"|F| {np.linalg.norm(obs.wrench[:3]):5.1f} N"
