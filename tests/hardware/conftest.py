@@ -83,3 +83,4 @@ def plant_banks(monkeypatch: pytest.MonkeyPatch) -> list[Any]:
 
     monkeypatch.setattr(motor_bus, "PlantMotorBank", Recorded)
     return banks
+

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hardware_fixtures import interrupt_after
 
 from filic.cli import main
 from filic.control.runtime import ControlLoop
@@ -48,16 +49,7 @@ def test_a_push_above_the_force_limit_stops_and_holds(tmp_path: Path, capsys: py
 def test_the_motors_are_disabled_and_the_trace_kept_when_the_run_is_interrupted(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, plant_banks: list[Any]) -> None:
     banks = plant_banks
-    real_step = ControlLoop.step_outer
-    calls = []
-
-    def interrupted(self, target=None):  # type: ignore[no-untyped-def]
-        calls.append(1)
-        if len(calls) > 5:
-            raise KeyboardInterrupt
-        return real_step(self, target)
-
-    monkeypatch.setattr(ControlLoop, "step_outer", interrupted)
+    interrupt_after(monkeypatch, ControlLoop, "step_outer", 5)
     out = tmp_path / "int"
     assert main(["hardware", "hold", "--sim", "--seconds", "5", "--out", str(out)]) == 130
     assert len(_trace(out)) == 5 and json.loads((out / "metrics.json").read_text())["host_ticks"] == 50

@@ -13,6 +13,7 @@ import av
 import numpy as np
 import pytest
 import torch
+from hardware_fixtures import interrupt_after
 
 from filic.cli import main
 from filic.control.loop_thread import LoopThread
@@ -102,15 +103,7 @@ def test_the_cameras_can_be_video_files_and_a_force_stop_holds(policy_run: Path,
 def test_an_interrupt_disables_the_motors_and_keeps_the_trace(
         policy_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, plant_banks: list[Any]) -> None:
     banks = plant_banks
-    real_act, calls = FilicPolicy.act, []
-
-    def interrupted(self, obs):  # type: ignore[no-untyped-def]
-        calls.append(1)
-        if len(calls) > 4:
-            raise KeyboardInterrupt
-        return real_act(self, obs)
-
-    monkeypatch.setattr(FilicPolicy, "act", interrupted)
+    interrupt_after(monkeypatch, FilicPolicy, "act", 4)
     out = tmp_path / "int"
     assert main(["hardware", "run", "--sim", "--checkpoint", str(policy_run), "--backend", "torch",
                  "--threads", "1", "--out", str(out)]) == 130

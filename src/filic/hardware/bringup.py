@@ -206,11 +206,16 @@ def _figures(loop: Any, robot: Any, rows: list[list[float]], holds: list[tuple[f
     return figures
 
 
-def _write(out: Path, rows: list[list[float]], sim: bool, metrics: dict[str, Any]) -> None:
-    with (out / "trace.csv").open("w", newline="") as f:
+def write_trace(path: Path, header: list[str], rows: list[list[float]]) -> None:
+    """A run's trace as CSV: the header, then one row per tick at 6 significant digits."""
+    with path.open("w", newline="") as f:
         writer = csv.writer(f)
-        writer.writerow([*FIELDS, *(TRUE_FIELDS if sim else ())])
+        writer.writerow(header)
         writer.writerows([[f"{x:.6g}" for x in row] for row in rows])
+
+
+def _write(out: Path, rows: list[list[float]], sim: bool, metrics: dict[str, Any]) -> None:
+    write_trace(out / "trace.csv", [*FIELDS, *(TRUE_FIELDS if sim else ())], rows)
     write_metrics(out, metrics)
     if rows:
         _plot(out / "wrench.png", np.array(rows), sim, metrics)

@@ -30,7 +30,6 @@ replies, holds, and in sim the outcome).
 from __future__ import annotations
 
 import argparse
-import csv
 import dataclasses
 import math
 import os
@@ -42,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from filic.errors import FilicError
-from filic.hardware.bringup import add_arm_arguments, check_arm_arguments, open_arm, sim_channel
+from filic.hardware.bringup import add_arm_arguments, check_arm_arguments, open_arm, sim_channel, write_trace
 from filic.hardware.cameras import parse_camera
 from filic.outputs import prepare_out, progress_bar, summary, write_metrics
 
@@ -306,10 +305,7 @@ def _figures(loop: Any, robot: Any, rows: list[list[float]], holds: list[tuple[f
 
 
 def _write(out: Path, rows: list[list[float]], sim: bool, metrics: dict[str, Any]) -> None:
-    with (out / "trace.csv").open("w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow([*FIELDS, *(TRUE_FIELDS if sim else ())])
-        writer.writerows([[f"{x:.6g}" for x in row] for row in rows])
+    write_trace(out / "trace.csv", [*FIELDS, *(TRUE_FIELDS if sim else ())], rows)
     write_metrics(out, metrics)
     if rows:
         _plot(out / "run.png", np.array(rows), sim, metrics)
