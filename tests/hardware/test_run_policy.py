@@ -218,3 +218,31 @@ def test_a_camera_set_serves_the_newest_frames_and_flags_stale_ones(tmp_path: Pa
             cameras.frames()
     with pytest.raises(FilicError, match="named twice"):
         CameraSet([f"eye_arm={video}", f"eye_arm={video}"])
+
+
+def test_slerp_turns_the_shorter_way_at_a_constant_rate() -> None:
+    from filic.control.ik import quat_to_mat, rotation_angle, slerp
+
+    a = np.array([1.0, 0.0, 0.0, 0.0])
+    b = np.array([np.cos(0.5), 0.0, 0.0, np.sin(0.5)])  # 1 rad about z
+    for s in (0.0, 0.25, 0.5, 1.0):
+        assert rotation_angle(quat_to_mat(a), quat_to_mat(slerp(a, b, s))) == pytest.approx(s, abs=1e-9)
+    assert rotation_angle(quat_to_mat(slerp(a, -b, 0.5)), quat_to_mat(slerp(a, b, 0.5))) == pytest.approx(0, abs=1e-9)
+
+
+def test_the_start_move_brings_the_tool_to_the_demonstrations_pose(arm_over_can) -> None:  # type: ignore[no-untyped-def]
+    from filic.control.ik import quat_to_mat, rotation_angle
+    from filic.hardware.run_policy import _move_to
+    from filic.sim.env import start_joints
+
+    config, robot, _ = arm_over_can
+    with LoopThread(ControlLoop(config, robot, LoopConfig(clock="wall", ground_truth=False))) as thread:
+        goal = np.array([0.30, 0.02, 0.12])
+        _, goal_rot = thread.loop.ik.forward(start_joints(config, goal))
+        first = thread.start()
+        turn = rotation_angle(quat_to_mat(first.ee_quat), goal_rot)
+        assert np.linalg.norm(first.ee_pos - goal) > 0.03 or turn > 0.2  # a real move, not a hold
+        _move_to(thread, goal, goal_rot, speed_m_s=0.1, period=0.04)
+        obs = thread.observe()
+        assert np.linalg.norm(obs.ee_pos - goal) < 0.005
+        assert rotation_angle(quat_to_mat(obs.ee_quat), goal_rot) < 0.05

@@ -116,6 +116,20 @@ def mat_to_quat(rot: np.ndarray) -> np.ndarray:
     return out if out[0] >= 0 else -out
 
 
+def slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
+    """The unit quaternion (w, x, y, z) a fraction ``s`` (0..1) of the shorter way from ``q0`` to ``q1``."""
+    a, b = np.asarray(q0, dtype=float), np.asarray(q1, dtype=float)
+    dot = float(a @ b)
+    if dot < 0:
+        b, dot = -b, -dot
+    if dot > 0.9995:  # nearly the same: the chord is the arc
+        out = a + s * (b - a)
+    else:
+        theta = math.acos(dot)
+        out = (math.sin((1 - s) * theta) * a + math.sin(s * theta) * b) / math.sin(theta)
+    return out / np.linalg.norm(out)
+
+
 class IKSolver:
     """Differential IK of one arm (any serial arm described by a RobotConfig) on its nominal model."""
 
@@ -180,8 +194,12 @@ class IKSolver:
     def reset(self, q: np.ndarray) -> None:
         """Capture the orientation held in ``fixed`` mode: the TCP's at q."""
         _, rot = self.forward(self.clip(q))
-        self.reference_rotation = rot
-        self._reference_wxyz = mat_to_quat(rot)
+        self.hold_rotation(rot)
+
+    def hold_rotation(self, rot: np.ndarray) -> None:
+        """The orientation held in ``fixed`` mode from now on (rotation matrix, world from TCP)."""
+        self.reference_rotation = np.array(rot, dtype=float).reshape(3, 3)
+        self._reference_wxyz = mat_to_quat(self.reference_rotation)
 
     def target_rotation(self, target: CartesianTarget) -> np.ndarray:
         """The orientation the IK aims at for ``target`` in the configured mode."""

@@ -89,6 +89,13 @@ class LoopThread:
         with self.lock:
             return self.loop.observation()
 
+    def hold_rotation(self, rot: np.ndarray) -> None:
+        """The tool orientation the IK holds for position-only targets from the next plan on (rotation matrix,
+        world from TCP; ``IKSolver.hold_rotation``)."""
+        self._check()
+        with self.lock:
+            self.loop.ik.hold_rotation(rot)
+
     def clear_hold(self) -> None:
         """Release a latched hold (a force stop): ``ControlLoop.clear_hold`` between two ticks."""
         self._check()

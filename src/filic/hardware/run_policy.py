@@ -6,8 +6,8 @@ What happens, in order:
    camera the policy reads; ``filic.hardware.cameras``);
 2. the motors are enabled, the arm holds its pose with gravity feed-forward, the estimator tares (touch nothing),
    with the inner loop the policy's demonstrations ran (estimator, load tare and feed-forward, decoupling);
-3. the arm moves to the task's start pose (``--start-tcp``, default the policy's training start) at
-   ``--start-speed-mm-s``;
+3. the arm moves to the task's start pose (``--start-tcp``, default the policy's training start, with the tool
+   turned as in the demonstrations: the home pose's orientation) at ``--start-speed-mm-s`` and 0.3 rad/s;
 4. each 40 ms: the newest frames and observation in, one policy tick, its target to the loop. A tick whose
    frames are stale submits nothing (the loop's watchdog holds the arm once commands are late); a tick that
    overruns 40 ms is counted, and the next starts at once rather than catching up;
@@ -48,6 +48,7 @@ from filic.outputs import prepare_out, progress_bar, summary, write_metrics
 FIELDS = ("t_s", "x_m", "y_m", "z_m", "target_x_m", "target_y_m", "target_z_m", "fx_n", "fy_n", "fz_n",
           "holding", "inference_ms", "frames_stale")
 TRUE_FIELDS = ("true_fx_n", "true_fy_n", "true_fz_n")
+START_RATE_RAD_S = 0.3  # how fast the move to the start pose turns the tool (rad/s)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -159,7 +160,7 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     from filic.hardware.cameras import CameraSet, StaleFrame
     from filic.policy.inference import FilicPolicy
     from filic.robots.config import RobotConfig
-    from filic.sim.env import loop_observation
+    from filic.sim.env import loop_observation, start_joints
     from filic.sim.tasks.peg_in_hole import PegInHoleConfig
 
     device = args.device
@@ -196,9 +197,11 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
         success_tick: int | None = None
         truth = np.zeros(6)
         try:
-            obs = thread.start()
             start = args.start_tcp if args.start_tcp is not None else np.array(PegInHoleConfig().start_tcp_m)
-            metrics["start_move_s"] = _move_to(thread, obs.ee_pos, start, args.start_speed_mm_s / 1e3, period)
+            # the demonstrations' tool pose (the loop's IK is free until its thread starts)
+            _, start_rot = thread.loop.ik.forward(start_joints(config, start))
+            thread.start()
+            metrics["start_move_s"] = _move_to(thread, start, start_rot, args.start_speed_mm_s / 1e3, period)
             policy.reset(seed=args.seed)
             bar = progress_bar(steps, "policy")
             stack.callback(bar.close)
@@ -270,13 +273,21 @@ def _hardware_loop_config(policy: Any) -> Any:
                       load_feedforward=protocol.load_feedforward, settle_ticks=settle)
 
 
-def _move_to(thread: Any, here: np.ndarray, goal: np.ndarray, speed_m_s: float, period: float) -> float:
-    """Ramp the target from ``here`` to ``goal`` (m, world) at ``speed_m_s``, then hold it 0.5 s; seconds taken."""
-    t0 = time.perf_counter()
-    n = max(1, math.ceil(float(np.linalg.norm(goal - here)) / (speed_m_s * period)))
-    deadline = t0
+def _move_to(thread: Any, goal: np.ndarray, goal_rot: np.ndarray, speed_m_s: float, period: float) -> float:
+    """Ramp the target from the present TCP pose to ``goal`` (m, world) at ``speed_m_s`` and the held tool
+    orientation to ``goal_rot`` (world from TCP) at START_RATE_RAD_S, then hold there 0.5 s; seconds taken."""
+    from filic.control.ik import mat_to_quat, quat_to_mat, rotation_angle, slerp
+
+    obs = thread.observe()
+    here, q0, q1 = obs.ee_pos, obs.ee_quat, mat_to_quat(goal_rot)
+    angle = rotation_angle(quat_to_mat(q0), goal_rot)
+    n = max(1, math.ceil(float(np.linalg.norm(goal - here)) / (speed_m_s * period)),
+            math.ceil(angle / (START_RATE_RAD_S * period)))
+    t0 = deadline = time.perf_counter()
     for i in range(1, n + 1 + round(0.5 / period)):
-        thread.submit(here + (goal - here) * min(1.0, i / n))
+        s = min(1.0, i / n)
+        thread.hold_rotation(quat_to_mat(slerp(q0, q1, s)))
+        thread.submit(here + (goal - here) * s)
         deadline += period
         time.sleep(max(0.0, deadline - time.perf_counter()))
     return time.perf_counter() - t0

@@ -63,6 +63,17 @@ def wrist_fovy_of_robot(robot: str = "airbot_play") -> float:
     return float(model.cam_fovy[cam])
 
 
+def start_joints(robot: RobotConfig, start_tcp_m: tuple[float, ...] | np.ndarray) -> np.ndarray:
+    """The joints (rad) an episode starts at: the TCP at ``start_tcp_m`` (m, world) with the home pose's tool
+    orientation (IK from the robot's home pose); FilicError when out of reach."""
+    ik = IKSolver(robot)
+    ik.reset(robot.home_q_rad)
+    start = ik.solve_static(CartesianTarget(np.asarray(start_tcp_m, dtype=float)), robot.home_q_rad)
+    if not start.reachable:
+        raise FilicError(f"start pose {list(start_tcp_m)} is out of reach")
+    return start.q
+
+
 def loop_observation(obs: Observation) -> dict[str, np.ndarray]:
     """The dataset's non-image observation keys (float32) of one loop observation (the module's docstring);
     ``observation.wrench_true`` is zeros where the loop had no ground truth."""
@@ -93,12 +104,7 @@ class PegInHoleEnv(gym.Env):
         self.plant = Plant(self.robot, profile=config.profile, scene=self.robot.mjcf.parent / "scene.xml",
                            edit_spec=lambda spec: add_peg_in_hole(spec, config.task))
         self.task = PegInHoleTask(self.plant.model, config.task)
-        ik = IKSolver(self.robot)
-        ik.reset(self.robot.home_q_rad)
-        start = ik.solve_static(CartesianTarget(np.array(config.task.start_tcp_m)), self.robot.home_q_rad)
-        if not start.reachable:
-            raise FilicError(f"start pose {config.task.start_tcp_m} is out of reach")
-        self.q_start = start.q
+        self.q_start = start_joints(self.robot, config.task.start_tcp_m)
         self.calibration = calibrate_plant(self.robot, config.profile) if config.calibrate else None
         self._wrist_cam = mujoco.mj_name2id(self.plant.model, mujoco.mjtObj.mjOBJ_CAMERA, "eye_arm")
         if config.wrist_fovy_deg is not None:
