@@ -76,7 +76,7 @@ def test_a_policy_runs_on_the_simulated_arm_over_the_can_path(policy_run: Path, 
     assert m["success"] is False and m["cameras"] == "rendered"
     # no hold but the watchdog's, which a tick late beyond 0.2 s on a loaded machine rightly causes
     assert {h["reason"] for h in m["holds"]} <= {"watchdog"} and m["variant"] == "pos_ef"
-    assert m["inference_ms_median"] > 0 and m["threads"] == 1
+    assert m["policy_tick_ms_max"] > 0 and m["threads"] == 1 and (m["execution"], m["action_steps"]) == ("chunk", 5)
     # the host ticks ran through the policy's ticks and the start move: 250 Hz of wall time, give or take a load
     assert m["host_ticks"] >= 0.5 * 250 * (m["seconds_run"] + m["start_move_s"])
     rows = _trace(out)

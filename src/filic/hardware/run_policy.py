@@ -22,8 +22,8 @@ drawn from ``--seed``) behind MIT motors on a python-can virtual bus, the camera
 state each tick unless ``--camera`` gives sources, the run ended at the insertion. On hardware, nothing judges
 success: the run ends at ``--seconds``.
 
-Writes ``OUT/trace.csv`` (per policy tick: the EE position, the target, the estimated force, the hold, the tick's
-inference time; in sim the true force), ``OUT/run.png`` and ``OUT/metrics.json`` (policy timing, loop timing, lost
+Writes ``OUT/trace.csv`` (per policy tick: the EE position, the target, the estimated force, the hold, the time the
+policy took; in sim the true force), ``OUT/run.png`` and ``OUT/metrics.json`` (policy timing, loop timing, lost
 replies, holds, and in sim the outcome).
 """
 
@@ -41,12 +41,13 @@ from typing import Any
 import numpy as np
 
 from filic.errors import FilicError
+from filic.eval.rollout import DEFAULT_ACTION_STEPS, EXECUTION_MODES, check_device, resolve_action_steps
 from filic.hardware.bringup import add_arm_arguments, check_arm_arguments, open_arm, sim_channel, write_trace
 from filic.hardware.cameras import parse_camera
 from filic.outputs import prepare_out, progress_bar, summary, write_metrics
 
 FIELDS = ("t_s", "x_m", "y_m", "z_m", "target_x_m", "target_y_m", "target_z_m", "fx_n", "fy_n", "fz_n",
-          "holding", "inference_ms", "frames_stale")
+          "holding", "policy_ms", "frames_stale")
 TRUE_FIELDS = ("true_fx_n", "true_fy_n", "true_fz_n")
 START_RATE_RAD_S = 0.3  # how fast the move to the start pose turns the tool (rad/s)
 
@@ -71,6 +72,11 @@ def build_parser() -> argparse.ArgumentParser:
                         help="the pose (m, base frame) to move to before the policy starts (default the task's)")
     parser.add_argument("--start-speed-mm-s", type=float, default=30.0,
                         help="how fast to move there (mm/s, default 30)")
+    parser.add_argument("--execution", default="chunk", choices=EXECUTION_MODES,
+                        help="chunk (default, as filic eval): each forward pass's first --action-steps targets are "
+                             "executed open loop; ensemble: ACT's temporal ensembling, a forward pass every tick")
+    parser.add_argument("--action-steps", type=int, default=None, metavar="N",
+                        help=f"chunk execution: targets executed per forward pass (default {DEFAULT_ACTION_STEPS})")
     parser.add_argument("--backend", default="auto", help="inference backend: torch, onnx or auto (default)")
     parser.add_argument("--device", default="auto",
                         help="where the policy runs: auto (default: cuda where torch sees a GPU), cpu or cuda")
@@ -101,8 +107,6 @@ def _parse_tcp(text: str) -> np.ndarray:
 
 
 def _check(args: argparse.Namespace) -> None:
-    from filic.eval.rollout import check_device
-
     if args.seconds is None:
         args.seconds = 12.0
     check_arm_arguments(args)
@@ -165,7 +169,9 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
 
     device = args.device
     threads = args.threads if args.threads is not None else max(1, (os.cpu_count() or 2) - 1)
-    policy = FilicPolicy.load(args.checkpoint, backend=args.backend, num_threads=threads, device=device)
+    ensemble = args.execution == "ensemble"
+    policy = FilicPolicy.load(args.checkpoint, backend=args.backend, num_threads=threads, device=device,
+                              ensemble=ensemble, action_steps=resolve_action_steps(ensemble, args.action_steps))
     config = RobotConfig.load(args.robot)
     names = [k.removeprefix("observation.images.") for k in policy.config.camera_keys]
     rows: list[list[float]] = []
@@ -173,6 +179,7 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     sources = dict(parse_camera(c) for c in args.camera)
     metrics: dict[str, Any] = {"checkpoint": str(args.checkpoint), "variant": policy.variant, "robot": config.name,
                                "sim": args.sim, "seconds_asked": args.seconds, "device": device, "threads": threads,
+                               "execution": args.execution, "action_steps": policy.action_steps,
                                "force_limit_n": args.force_limit_n, "cameras": sources or "rendered"}
     infer_ms: list[float] = []
     counts = {"ticks": 0, "late_ticks": 0, "stale_ticks": 0}
@@ -306,9 +313,10 @@ def _figures(loop: Any, robot: Any, rows: list[list[float]], holds: list[tuple[f
         "tau_ff_clamps": robot.tau_ff_clamps, "holds": [{"t_s": t, "reason": r} for t, r in holds],
         "safety_counts": dict(loop.safety.counts),
     }
-    if infer_ms:
-        figures["inference_ms_median"] = float(np.median(infer_ms))
-        figures["inference_ms_p95"] = float(np.percentile(infer_ms, 95))
+    if infer_ms:  # the policy's whole tick: a forward pass, or with chunk execution mostly a queued target
+        figures["policy_tick_ms_median"] = float(np.median(infer_ms))
+        figures["policy_tick_ms_p95"] = float(np.percentile(infer_ms, 95))
+        figures["policy_tick_ms_max"] = float(np.max(infer_ms))
     if rows:
         force = np.linalg.norm(np.array(rows)[:, 7:10], axis=1)
         figures["force_norm_n_max"] = float(force.max())
@@ -362,7 +370,8 @@ def main(argv: list[str]) -> int:
     m = run(args, out)
     outcome = ("" if not args.sim else
                f"; inserted at {m['time_s']:.2f} s" if m["success"] else "; not inserted")
-    summary(f"hardware run: {m['policy_ticks']} policy ticks, inference {m.get('inference_ms_median', 0):.1f} ms "
-            f"median, {m['late_policy_ticks']} late, {m['stale_frame_ticks']} with stale frames; host loop "
-            f"{m['overruns']} overruns, lost replies {sum(m['lost_replies'])}{outcome} -> {out}")
+    summary(f"hardware run: {m['policy_ticks']} policy ticks ({m.get('policy_tick_ms_p95', 0):.1f} ms p95, "
+            f"{m.get('policy_tick_ms_max', 0):.1f} ms max), {m['late_policy_ticks']} late, "
+            f"{m['stale_frame_ticks']} with stale frames; host loop period error p99 "
+            f"{m['period_error_us_p99'] / 1e3:.1f} ms, lost replies {sum(m['lost_replies'])}{outcome} -> {out}")
     return 0
