@@ -182,6 +182,7 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
                                "execution": args.execution, "action_steps": policy.action_steps,
                                "force_limit_n": args.force_limit_n, "cameras": sources or "rendered"}
     infer_ms: list[float] = []
+    work_ms: list[float] = []  # each tick's whole work: observation, frames, policy, target
     counts = {"ticks": 0, "late_ticks": 0, "stale_ticks": 0}
     with ExitStack() as stack:
         cameras = None
@@ -216,6 +217,7 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
             for k in range(steps):
                 if time.perf_counter() - t_policy >= args.seconds:  # late ticks: the wall clock ends the run
                     break
+                t_tick = time.perf_counter()
                 obs = thread.observe()
                 frames: dict[str, np.ndarray] = {}
                 if scene is not None:
@@ -245,6 +247,7 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
                 bar.set_postfix_str(f"|F| {np.linalg.norm(obs.wrench[:3]):5.1f} N"
                                     + (f", holding: {obs.holding}" if obs.holding else ""), refresh=False)
                 bar.update()
+                work_ms.append((time.perf_counter() - t_tick) * 1e3)
                 deadline += period
                 wait = deadline - time.perf_counter()
                 if wait > 0:
@@ -255,7 +258,8 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
         finally:
             loop = thread.loop
             thread.close()
-            metrics.update(_figures(loop, robot, rows, holds, infer_ms, counts, time.perf_counter() - t_wall))
+            metrics.update(_figures(loop, robot, rows, holds, infer_ms, work_ms, counts,
+                                    time.perf_counter() - t_wall))
             if scene is not None:
                 metrics.update(seed=args.seed, success=success_tick is not None,
                                time_s=None if success_tick is None else success_tick / policy.fps,
@@ -301,7 +305,7 @@ def _move_to(thread: Any, goal: np.ndarray, goal_rot: np.ndarray, speed_m_s: flo
 
 
 def _figures(loop: Any, robot: Any, rows: list[list[float]], holds: list[tuple[float, str]], infer_ms: list[float],
-             counts: dict[str, int], wall_s: float) -> dict[str, Any]:
+             work_ms: list[float], counts: dict[str, int], wall_s: float) -> dict[str, Any]:
     jitter = loop.jitter()
     figures: dict[str, Any] = {
         "policy_ticks": counts["ticks"], "late_policy_ticks": counts["late_ticks"],
@@ -317,6 +321,9 @@ def _figures(loop: Any, robot: Any, rows: list[list[float]], holds: list[tuple[f
         figures["policy_tick_ms_median"] = float(np.median(infer_ms))
         figures["policy_tick_ms_p95"] = float(np.percentile(infer_ms, 95))
         figures["policy_tick_ms_max"] = float(np.max(infer_ms))
+    if work_ms:
+        figures["tick_work_ms_median"] = float(np.median(work_ms))
+        figures["tick_work_ms_p95"] = float(np.percentile(work_ms, 95))
     if rows:
         force = np.linalg.norm(np.array(rows)[:, 7:10], axis=1)
         figures["force_norm_n_max"] = float(force.max())
