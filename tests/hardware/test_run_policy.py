@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -146,8 +147,10 @@ def arm_over_can(tmp_path: Path):  # type: ignore[no-untyped-def]
 
 def test_the_ticks_go_on_while_the_caller_is_busy_and_close_disables(arm_over_can) -> None:  # type: ignore[no-untyped-def]
     config, robot, bank = arm_over_can
+    interval = sys.getswitchinterval()
     with LoopThread(ControlLoop(config, robot, LoopConfig(clock="wall", ground_truth=False))) as thread:
         obs = thread.start()
+        assert sys.getswitchinterval() == 5e-4  # Python work in this thread yields to a tick within 0.5 ms
         assert thread.submit(obs.ee_pos + np.array([0.0, 0.0, 0.01]))
         before = thread.loop.tick
         time.sleep(0.4)  # a caller busy elsewhere (a forward pass, a camera read): the loop ticks on
@@ -155,6 +158,7 @@ def test_the_ticks_go_on_while_the_caller_is_busy_and_close_disables(arm_over_ca
         assert thread.observe().target[2] == pytest.approx(obs.ee_pos[2] + 0.01, abs=1e-3)
         assert not thread.submit([np.nan, 0.0, 0.0])  # the safety layer's screen, through the thread
     assert not thread.running and not robot.enabled and not bank.enabled.any()
+    assert sys.getswitchinterval() == interval
     thread.close()  # twice is fine
 
 
