@@ -38,7 +38,7 @@ def _untrained_paper(path: Path) -> Path:
     """An untrained ``paper`` pos_ef policy whose targets stay at the task's start pose (timing only)."""
     import torch
 
-    from filic.policy import checkpoint as ckpt
+    import filic.policy.checkpoint as ckpt
     from filic.policy.configuration_filic import make_config
     from filic.policy.modeling_filic import FilicModel
     from filic.sim.tasks.peg_in_hole import PegInHoleConfig

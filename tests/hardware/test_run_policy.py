@@ -85,7 +85,7 @@ def test_a_policy_runs_on_the_simulated_arm_over_the_can_path(policy_run: Path, 
     ee = np.array([[r["x_m"], r["y_m"], r["z_m"]] for r in rows])
     target = np.array([[r["target_x_m"], r["target_y_m"], r["target_z_m"]] for r in rows])
     assert np.abs(target - START).max() < 0.01 and np.abs(ee - START).max() < 0.01  # the arm held the start
-    assert "true_fz_n" in rows[0] and (out / "run.png").stat().st_size > 0
+    assert "true_fz_n" in rows[0] and (out / "run.png").stat().st_size > 0 and (out / "frames.png").stat().st_size > 0
 
 
 def test_the_cameras_can_be_video_files_and_a_force_stop_holds(policy_run: Path, tmp_path: Path) -> None:

@@ -209,7 +209,8 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     }
 
 
-def _save_strip(path: Path, frames: list[np.ndarray], title: str) -> None:
+def save_strip(path: Path, frames: list[np.ndarray], title: str) -> None:
+    """Frames taken every STRIP_EVERY policy ticks side by side, each titled with its time (s at 25 Hz)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -350,7 +351,7 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         strip = r.pop("strip")
         if strip and kept < max_strips:
             fail_dir.mkdir(exist_ok=True)
-            _save_strip(fail_dir / f"trial_{r['trial']:03d}.png", strip,
+            save_strip(fail_dir / f"trial_{r['trial']:03d}.png", strip,
                         f"trial {r['trial']} (seed {r['seed']}) failed: top eye_side, bottom eye_arm")
             kept += 1
     return {

@@ -23,8 +23,8 @@ state each tick unless ``--camera`` gives sources, the run ended at the insertio
 success: the run ends at ``--seconds``.
 
 Writes ``OUT/trace.csv`` (per policy tick: the EE position, the target, the estimated force, the hold, the time the
-policy took; in sim the true force), ``OUT/run.png`` and ``OUT/metrics.json`` (policy timing, loop timing, lost
-replies, holds, and in sim the outcome).
+policy took; in sim the true force), ``OUT/run.png``, ``OUT/frames.png`` (the cameras every 15 ticks) and
+``OUT/metrics.json`` (policy timing, loop timing, lost replies, holds, and in sim the outcome).
 """
 
 from __future__ import annotations
@@ -41,7 +41,14 @@ from typing import Any
 import numpy as np
 
 from filic.errors import FilicError
-from filic.eval.rollout import DEFAULT_ACTION_STEPS, EXECUTION_MODES, check_device, resolve_action_steps
+from filic.eval.rollout import (
+    DEFAULT_ACTION_STEPS,
+    EXECUTION_MODES,
+    STRIP_EVERY,
+    check_device,
+    resolve_action_steps,
+    save_strip,
+)
 from filic.hardware.bringup import add_arm_arguments, check_arm_arguments, open_arm, sim_channel, write_trace
 from filic.hardware.cameras import parse_camera
 from filic.outputs import prepare_out, progress_bar, summary, write_metrics
@@ -183,6 +190,7 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
                                "force_limit_n": args.force_limit_n, "cameras": sources or "rendered"}
     infer_ms: list[float] = []
     work_ms: list[float] = []  # each tick's whole work: observation, frames, policy, target
+    strip: list[np.ndarray] = []  # the cameras every STRIP_EVERY ticks, one above the other
     counts = {"ticks": 0, "late_ticks": 0, "stale_ticks": 0}
     with ExitStack() as stack:
         cameras = None
@@ -239,6 +247,8 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
                     tick_ms = (time.perf_counter() - t0) * 1e3
                     infer_ms.append(tick_ms)
                     thread.submit(target)
+                if k % STRIP_EVERY == 0 and frames:  # what the policy saw, for a person to look at
+                    strip.append(np.concatenate([frames[key] for key in sorted(frames)], axis=0))
                 counts["ticks"] += 1
                 rows.append([obs.t, *obs.ee_pos, *target, *obs.wrench[:3], float(obs.holding is not None),
                              tick_ms, float(stale), *(truth[:3] if scene is not None else ())])
@@ -265,6 +275,9 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
                                time_s=None if success_tick is None else success_tick / policy.fps,
                                hole_xy_m=[float(x) for x in scene.hole_xy])
             _write(out, rows, scene is not None, metrics)
+            if strip:
+                save_strip(out / "frames.png", strip, f"filic hardware run: {', '.join(sorted(sources) or names)}, "
+                           f"every {STRIP_EVERY} policy ticks")
     if thread.error is not None:
         raise FilicError(f"the control loop stopped: {thread.error}")
     return metrics
