@@ -75,6 +75,8 @@ def test_a_policy_runs_on_the_simulated_arm_over_the_can_path(policy_run: Path, 
     m = json.loads((out / "metrics.json").read_text())
     assert m["policy_ticks"] == 25 or m["late_policy_ticks"] > 0  # a second of 25 Hz ticks, fewer if some were late
     assert m["success"] is False and m["cameras"] == "rendered"
+    # a chunk of 5 per forward pass: the frames rendered on those ticks (and every 15th, for frames.png) only
+    assert sum(1 for k in range(m["policy_ticks"]) if k % 5 == 0 or k % 15 == 0) == m["rendered_ticks"]
     # no hold but the watchdog's, which a tick late beyond 0.2 s on a loaded machine rightly causes
     assert {h["reason"] for h in m["holds"]} <= {"watchdog"} and m["variant"] == "pos_ef"
     assert m["policy_tick_ms_max"] > 0 and m["threads"] == 1 and (m["execution"], m["action_steps"]) == ("chunk", 5)

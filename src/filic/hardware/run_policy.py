@@ -19,7 +19,8 @@ The safety layer is the loop's (torque and joint limits, target rate limits, the
 
 ``--sim`` runs the same path on the simulated peg-in-hole: the plant (with the task's hole, block and payload
 drawn from ``--seed``) behind MIT motors on a python-can virtual bus, the cameras rendered from a copy of its
-state each tick unless ``--camera`` gives sources, the run ended at the insertion. On hardware, nothing judges
+state on the ticks that run a forward pass (and every 15th) unless ``--camera`` gives sources, the run ended at the
+insertion. On hardware, nothing judges
 success: the run ends at ``--seconds``.
 
 Writes ``OUT/trace.csv`` (per policy tick: the EE position, the target, the estimated force, the hold, the time the
@@ -154,10 +155,11 @@ class _SimScene:
         self.data = mujoco.MjData(self.env.plant.model)
         self.loop_config = self.env.loop_config()
 
-    def observe(self) -> tuple[dict[str, np.ndarray], bool, np.ndarray]:
-        """The rendered frames (none with --camera sources), whether the peg is in, and the true wrench."""
+    def observe(self, render: bool = True) -> tuple[dict[str, np.ndarray], bool, np.ndarray]:
+        """The rendered frames (none with --camera sources or ``render`` False), whether the peg is in, and the
+        true wrench."""
         self.bank.snapshot(self.data)
-        frames = ({} if self.env.cameras is None else
+        frames = ({} if self.env.cameras is None or not render else
                   {f"observation.images.{k}": v for k, v in self.env.cameras.render(self.data).items()})
         tcp = self.data.site_xpos[self.env.plant.tcp_site]
         return frames, self.env.task.success(tcp), self.bank.true_wrench()
@@ -191,7 +193,7 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     infer_ms: list[float] = []
     work_ms: list[float] = []  # each tick's whole work: observation, frames, policy, target
     strip: list[np.ndarray] = []  # the cameras every STRIP_EVERY ticks, one above the other
-    counts = {"ticks": 0, "late_ticks": 0, "stale_ticks": 0}
+    counts = {"ticks": 0, "late_ticks": 0, "stale_ticks": 0, "rendered_ticks": 0}
     with ExitStack() as stack:
         cameras = None
         if args.camera:
@@ -228,8 +230,10 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
                 t_tick = time.perf_counter()
                 obs = thread.observe()
                 frames: dict[str, np.ndarray] = {}
-                if scene is not None:
-                    frames, inserted, truth = scene.observe()
+                if scene is not None:  # rendered only where the policy reads them (and for the strip)
+                    render = policy.needs_frames or k % STRIP_EVERY == 0
+                    frames, inserted, truth = scene.observe(render)
+                    counts["rendered_ticks"] += render and scene.env.cameras is not None
                     if inserted:
                         success_tick = k
                         break
@@ -322,7 +326,8 @@ def _figures(loop: Any, robot: Any, rows: list[list[float]], holds: list[tuple[f
     jitter = loop.jitter()
     figures: dict[str, Any] = {
         "policy_ticks": counts["ticks"], "late_policy_ticks": counts["late_ticks"],
-        "stale_frame_ticks": counts["stale_ticks"], "wall_s": wall_s, "host_ticks": loop.tick,
+        "stale_frame_ticks": counts["stale_ticks"], "rendered_ticks": counts["rendered_ticks"],
+        "wall_s": wall_s, "host_ticks": loop.tick,
         "seconds_run": rows[-1][0] - rows[0][0] if rows else 0.0,
         "period_error_us_median": jitter.period_error_us_median, "period_error_us_p99": jitter.period_error_us_p99,
         "period_error_us_max": jitter.period_error_us_max,

@@ -270,6 +270,12 @@ class FilicPolicy:
             raise FilicError(f"observation {key} has non-finite values")
         return select(raw, None)[None]
 
+    @property
+    def needs_frames(self) -> bool:
+        """Whether the next ``act`` runs a forward pass and so reads the camera frames (with ``action_steps`` > 1
+        the ticks between serve queued targets and read only the state)."""
+        return not self._queue
+
     def predict_chunk(self, obs: Mapping[str, Any]) -> np.ndarray:
         """The raw action chunk (k, A) for this observation (no ensembling)."""
         return np.asarray(self._run(self.inputs(obs)), dtype=np.float64)
