@@ -110,10 +110,7 @@ class LoopThread:
         if self._previous_interval is not None:
             sys.setswitchinterval(self._previous_interval)
             self._previous_interval = None
-        if self.loop.started:
-            self.loop.stop()
-        elif getattr(self.loop.robot, "enabled", False):  # the start failed after enabling the motors
-            self.loop.robot.disable()
+        self.loop.release()
 
     def __enter__(self) -> LoopThread:
         return self

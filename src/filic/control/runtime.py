@@ -380,6 +380,14 @@ class ControlLoop:
         self.robot.disable()
         self.started = False
 
+    def release(self) -> None:
+        """Out of motor mode whatever happened: ``stop`` a started loop, and disable a robot whose ``start`` failed
+        after enabling it (motors enabled, the loop not started)."""
+        if self.started:
+            self.stop()
+        elif getattr(self.robot, "enabled", False):
+            self.robot.disable()
+
     def clear_hold(self) -> None:
         """Operator reset after a force stop: release the latch and track again from the present pose."""
         self.safety.clear()

@@ -145,7 +145,7 @@ def hold(args: argparse.Namespace, out: Path) -> dict[str, Any]:
         robot = open_arm(config, args, stack, bank)
         loop = ControlLoop(config, robot, LoopConfig(estimator=args.estimator, clock="wall", ground_truth=False,
                                                      safety=SafetyConfig(force_limit_n=args.force_limit_n)))
-        stack.callback(_disable, loop)  # runs before the bus closes (the stack unwinds last in, first out)
+        stack.callback(loop.release)  # runs before the bus closes (the stack unwinds last in, first out)
         t_wall = time.perf_counter()
         obs = loop.start()
         target = obs.ee_pos.copy()
@@ -164,10 +164,7 @@ def hold(args: argparse.Namespace, out: Path) -> dict[str, Any]:
                 if bank is not None:
                     row += list(bank.true_wrench()[:3])
                 rows.append(row)
-                if obs.holding and (not holds or holds[-1][1] != obs.holding):
-                    holds.append((obs.t, obs.holding))
-                bar.set_postfix_str(f"|F| {row[7]:5.1f} N" + (f", holding: {obs.holding}" if obs.holding else ""),
-                                    refresh=False)
+                bar.set_postfix_str(track_hold(holds, obs), refresh=False)
                 bar.update()
         finally:
             metrics.update(_figures(loop, robot, rows, holds, bank is not None, time.perf_counter() - t_wall))
@@ -175,24 +172,31 @@ def hold(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     return metrics
 
 
-def _disable(loop: Any) -> None:
-    """Out of motor mode, also where the start failed half way (motors enabled, the loop not started)."""
-    if loop.started:
-        loop.stop()
-    elif getattr(loop.robot, "enabled", False):
-        loop.robot.disable()
+def track_hold(holds: list[tuple[float, str]], obs: Any) -> str:
+    """Append ``obs``'s hold to ``holds`` (t s, reason) where one begins or changes; the progress line's text."""
+    if obs.holding and (not holds or holds[-1][1] != obs.holding):
+        holds.append((obs.t, obs.holding))
+    force = float(np.linalg.norm(obs.wrench[:3]))
+    return f"|F| {force:5.1f} N" + (f", holding: {obs.holding}" if obs.holding else "")
 
 
-def _figures(loop: Any, robot: Any, rows: list[list[float]], holds: list[tuple[float, str]], sim: bool,
-             wall_s: float) -> dict[str, Any]:
+def loop_figures(loop: Any, robot: Any, holds: list[tuple[float, str]], wall_s: float) -> dict[str, Any]:
+    """A wall-clock run's loop figures: host ticks, their period error and overruns, the lost replies per joint,
+    the feed-forward clamps, the holds and the safety layer's counts."""
     jitter = loop.jitter()
-    figures: dict[str, Any] = {
-        "seconds_held": rows[-1][0] if rows else 0.0, "wall_s": wall_s, "host_ticks": loop.tick,
+    return {
+        "wall_s": wall_s, "host_ticks": loop.tick,
         "period_error_us_median": jitter.period_error_us_median, "period_error_us_p99": jitter.period_error_us_p99,
+        "period_error_us_max": jitter.period_error_us_max,
         "overruns": jitter.overruns, "lost_replies": robot.lost_replies.tolist(),
         "tau_ff_clamps": robot.tau_ff_clamps, "holds": [{"t_s": t, "reason": r} for t, r in holds],
         "safety_counts": dict(loop.safety.counts),
     }
+
+
+def _figures(loop: Any, robot: Any, rows: list[list[float]], holds: list[tuple[float, str]], sim: bool,
+             wall_s: float) -> dict[str, Any]:
+    figures = {"seconds_held": rows[-1][0] if rows else 0.0, **loop_figures(loop, robot, holds, wall_s)}
     if rows:
         trace = np.array(rows)
         figures["force_norm_n_median"] = float(np.median(trace[:, 7]))

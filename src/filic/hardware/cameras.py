@@ -70,7 +70,6 @@ class Camera:
         self._lock = threading.Lock()
         self._frame: np.ndarray | None = None
         self._t_frame = 0.0
-        self.frames_read = 0
         self.error: BaseException | None = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"filic-camera-{name}", daemon=True)
@@ -90,7 +89,6 @@ class Camera:
                     image = frame.to_ndarray(format="rgb24")
                     with self._lock:
                         self._frame, self._t_frame = image, time.monotonic()
-                        self.frames_read += 1
                 if self.device:
                     raise FilicError("the device stopped sending frames")
                 self._container.seek(0)  # a file: loop it
@@ -140,10 +138,6 @@ class CameraSet:
         except BaseException:
             self.close()
             raise
-
-    @property
-    def names(self) -> list[str]:
-        return [c.name for c in self.cameras]
 
     def frames(self) -> dict[str, np.ndarray]:
         """``{"observation.images.NAME": frame}`` for every camera; StaleFrame if any frame is too old."""

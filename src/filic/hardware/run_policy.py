@@ -50,7 +50,15 @@ from filic.eval.rollout import (
     resolve_action_steps,
     save_strip,
 )
-from filic.hardware.bringup import add_arm_arguments, check_arm_arguments, open_arm, sim_channel, write_trace
+from filic.hardware.bringup import (
+    add_arm_arguments,
+    check_arm_arguments,
+    loop_figures,
+    open_arm,
+    sim_channel,
+    track_hold,
+    write_trace,
+)
 from filic.hardware.cameras import parse_camera
 from filic.outputs import prepare_out, progress_bar, summary, write_metrics
 
@@ -256,10 +264,7 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
                 counts["ticks"] += 1
                 rows.append([obs.t, *obs.ee_pos, *target, *obs.wrench[:3], float(obs.holding is not None),
                              tick_ms, float(stale), *(truth[:3] if scene is not None else ())])
-                if obs.holding and (not holds or holds[-1][1] != obs.holding):
-                    holds.append((obs.t, obs.holding))
-                bar.set_postfix_str(f"|F| {np.linalg.norm(obs.wrench[:3]):5.1f} N"
-                                    + (f", holding: {obs.holding}" if obs.holding else ""), refresh=False)
+                bar.set_postfix_str(track_hold(holds, obs), refresh=False)
                 bar.update()
                 work_ms.append((time.perf_counter() - t_tick) * 1e3)
                 deadline += period
@@ -289,16 +294,13 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
 
 def _hardware_loop_config(policy: Any) -> Any:
     """The inner loop of the policy's demonstrations, on hardware: the estimator, decoupling, load tare and feed-
-    forward as recorded; no calibration (the sim's came from the plant) and no friction feed-forward without one."""
-    from filic.control.runtime import LoopConfig
-    from filic.data.protocol import LoopProtocol
-    from filic.robots.config import TOOL_BODY
+    forward as recorded; no calibration (the sim's came from the plant), so neither the friction feed-forward nor
+    the stiction band, which need one."""
+    from filic.eval.rollout import env_config_of
+    from filic.sim.env import loop_config_of
 
-    protocol = LoopProtocol.of(policy.config.extra)
-    settle = None if protocol.tare_settle_s is None else max(1, round(protocol.tare_settle_s * LoopConfig.host_hz))
-    return LoopConfig(estimator=protocol.estimator, compliance_decoupling=protocol.compliance_decoupling,
-                      tare_load_body=TOOL_BODY if protocol.tare_load else None,
-                      load_feedforward=protocol.load_feedforward, settle_ticks=settle)
+    recorded = env_config_of(policy.config, render=False)
+    return loop_config_of(dataclasses.replace(recorded, friction_compensation=0.0, estimator_stiction=False))
 
 
 def _move_to(thread: Any, goal: np.ndarray, goal_rot: np.ndarray, speed_m_s: float, period: float) -> float:
@@ -323,17 +325,10 @@ def _move_to(thread: Any, goal: np.ndarray, goal_rot: np.ndarray, speed_m_s: flo
 
 def _figures(loop: Any, robot: Any, rows: list[list[float]], holds: list[tuple[float, str]], infer_ms: list[float],
              work_ms: list[float], counts: dict[str, int], wall_s: float) -> dict[str, Any]:
-    jitter = loop.jitter()
     figures: dict[str, Any] = {
         "policy_ticks": counts["ticks"], "late_policy_ticks": counts["late_ticks"],
         "stale_frame_ticks": counts["stale_ticks"], "rendered_ticks": counts["rendered_ticks"],
-        "wall_s": wall_s, "host_ticks": loop.tick,
-        "seconds_run": rows[-1][0] - rows[0][0] if rows else 0.0,
-        "period_error_us_median": jitter.period_error_us_median, "period_error_us_p99": jitter.period_error_us_p99,
-        "period_error_us_max": jitter.period_error_us_max,
-        "overruns": jitter.overruns, "lost_replies": robot.lost_replies.tolist(),
-        "tau_ff_clamps": robot.tau_ff_clamps, "holds": [{"t_s": t, "reason": r} for t, r in holds],
-        "safety_counts": dict(loop.safety.counts),
+        "seconds_run": rows[-1][0] - rows[0][0] if rows else 0.0, **loop_figures(loop, robot, holds, wall_s),
     }
     if infer_ms:  # the policy's whole tick: a forward pass, or with chunk execution mostly a queued target
         figures["policy_tick_ms_median"] = float(np.median(infer_ms))

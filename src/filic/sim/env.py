@@ -24,7 +24,7 @@ from filic.control.runtime import ControlLoop, LoopConfig, Observation
 from filic.control.targets import CartesianTarget
 from filic.data.protocol import MAX_TARE_SETTLE_S
 from filic.errors import FilicError
-from filic.estimation.calibration import calibrate_plant
+from filic.estimation.calibration import EstimatorCalibration, calibrate_plant
 from filic.robots.config import TOOL_BODY, RobotConfig
 from filic.sim.cameras import CameraRig
 from filic.sim.plant import Plant
@@ -72,6 +72,19 @@ def start_joints(robot: RobotConfig, start_tcp_m: tuple[float, ...] | np.ndarray
     if not start.reachable:
         raise FilicError(f"start pose {list(start_tcp_m)} is out of reach")
     return start.q
+
+
+def loop_config_of(config: EnvConfig, calibration: EstimatorCalibration | None = None) -> LoopConfig:
+    """The inner loop of an environment's settings: its estimator, decoupling, load tare and feed-forward, the hold
+    before the tare (``tare_settle_s`` in host ticks), the friction feed-forward and the stiction band (both need
+    ``calibration``, the estimator's calibration: ``LoopConfig.validate`` refuses them without it)."""
+    settle = None if config.tare_settle_s is None else max(1, round(config.tare_settle_s * LoopConfig.host_hz))
+    return LoopConfig(estimator=config.estimator, calibration=calibration,
+                      friction_compensation=config.friction_compensation,
+                      estimator_stiction=config.estimator_stiction,
+                      compliance_decoupling=config.compliance_decoupling,
+                      tare_load_body=TOOL_BODY if config.tare_load else None,
+                      settle_ticks=settle, load_feedforward=config.load_feedforward)
 
 
 def loop_observation(obs: Observation) -> dict[str, np.ndarray]:
@@ -148,18 +161,7 @@ class PegInHoleEnv(gym.Env):
 
     def loop_config(self) -> LoopConfig:
         """The inner loop this environment runs (estimator, calibration, decoupling, load tare and feed-forward)."""
-        return LoopConfig(estimator=self.cfg.estimator, calibration=self.calibration,
-                          friction_compensation=self.cfg.friction_compensation,
-                          estimator_stiction=self.cfg.estimator_stiction,
-                          compliance_decoupling=self.cfg.compliance_decoupling,
-                          tare_load_body=TOOL_BODY if self.cfg.tare_load else None,
-                          settle_ticks=self._settle_ticks(), load_feedforward=self.cfg.load_feedforward)
-
-    def _settle_ticks(self) -> int | None:
-        """The loop's hold before the tare (host ticks) for ``tare_settle_s``; None: LoopConfig's default."""
-        if self.cfg.tare_settle_s is None:
-            return None
-        return max(1, round(self.cfg.tare_settle_s * LoopConfig.host_hz))
+        return loop_config_of(self.cfg, self.calibration)
 
     def step(self, action):
         if self.loop is None:
