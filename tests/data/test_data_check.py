@@ -166,6 +166,8 @@ def test_truncated_video_is_reported_as_unreadable(fresh_copy):
 
 
 def test_missing_folder_is_a_problem(tmp_path, capsys):
-    assert check_dataset(tmp_path / "absent") == [f"{tmp_path / 'absent'}: not a folder"]
+    assert check_dataset(tmp_path / "absent") == ["no such folder"]
+    (tmp_path / "file").write_text("")
+    assert check_dataset(tmp_path / "file") == ["not a folder"]
     assert filic_main(["dataset", "check", str(tmp_path)]) == 1
     assert "meta/info.json: missing" in capsys.readouterr().out

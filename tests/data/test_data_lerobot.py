@@ -240,8 +240,9 @@ def test_open_rejects_what_is_not_a_dataset(tmp_path):
     with pytest.raises(FilicError) as err:
         LeRobotDataset.open(tmp_path)
     assert "\n" not in str(err.value) and "info.json" in str(err.value)
-    with pytest.raises(FilicError, match="not a folder"):
+    with pytest.raises(FilicError) as err:
         LeRobotDataset.open(tmp_path / "absent")
+    assert str(err.value) == f"{tmp_path / 'absent'}: no such folder"  # the path once
 
 
 def test_task_from_frames_and_empty_dataset_is_valid(tmp_path):

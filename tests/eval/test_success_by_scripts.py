@@ -127,7 +127,7 @@ def test_pooling_outs_of_different_recordings_or_without_a_variant_is_one_line(
 
 
 def test_outs_of_two_recordings_of_one_protocol_pool_with_across_recordings(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
     """Recordings of one protocol made with other seeds differ in their seed and outcome only: pooled with
     ``--across-recordings``, each recording's pooled successes added; a different protocol is still refused."""
     protocol = {"episodes": 4, "payload_kg": 1.0, "expert_search": "spiral"}
@@ -153,6 +153,9 @@ def test_outs_of_two_recordings_of_one_protocol_pool_with_across_recordings(
     assert "| EE position + EE force | 4/4 | 3/4 | 4/4 | 91.7% " in text
     assert f"| `{(a / 'dataset').resolve()}` (seed 0) | 1 | 1/4 (25.0%) | 3/4 (75.0%) | 4/4 (100.0%) |" in text
     assert f"| `{(b / 'dataset').resolve()}` (seed 1) | 2 | 2/8 (25.0%) | 6/8 (75.0%) | 7/8 (87.5%) |" in text
+    monkeypatch.chdir(tmp_path)  # recordings under the working folder are shown relative to it, as on any machine
+    assert _script("pool_seeds").main(["r0s0", "r1s0", "r1s1", "--across-recordings"]) == 0
+    assert "| `r0s0/dataset` (seed 0) | 1 |" in capsys.readouterr().out
     d = _seed_out(tmp_path / "r2s0", {"pos": 1, "pos_jt": 1, "pos_ef": 1},
                   {**protocol, "seed": 2, "attempts": [], "expert_search": "direct"})
     assert _script("pool_seeds").main([str(a), str(d), "--across-recordings"]) == 2

@@ -203,7 +203,7 @@ def test_ensembled_section_tests_the_variants_against_each_other() -> None:
     lines = _ensemble_lines(ensembled, _comparisons(ensembled), 5)
     assert "| EE position + joint torque | 100.0% (92.9-100.0) | 50/50 | 80.0% |" in lines
     assert "| pos_ef vs pos_jt | -6.0 | -16.2 to +2.1 | 0.242 |" in lines
-    assert "| pos_jt vs pos | +24.0 | +12.0 to +37.4 | 0.000 |" in lines
+    assert "| pos_jt vs pos | +24.0 | +12.0 to +37.4 | < 0.001 |" in lines  # never "0.000"
     assert not any("comparison" in line for line in _ensemble_lines(ensembled, None, 5))  # no tests given: none shown
 
 

@@ -121,7 +121,7 @@ def test_an_interrupt_disables_the_motors_and_keeps_the_trace(
      "no such device or file"),
     (["--sim", "--camera", "wrist=/dev/null"], "reads the cameras eye_arm, eye_side; --camera gave wrist"),
     (["--camera", "eye_arm=x", "--seed", "3"], "add --sim"),
-    (["--sim", "--camera-size", "640"], "--camera-size is WxH"),
+    (["--sim", "--camera-size", "640"], "--camera-size takes WxH in pixels"),
     (["--sim", "--start-tcp", "0.3,0"], "--start-tcp is three finite numbers"),
     (["--sim", "--seconds", "-1"], "--seconds must be in"),
     (["--sim", "--device", "tpu"], "the policy's device must be one of cpu, cuda"),

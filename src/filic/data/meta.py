@@ -205,8 +205,8 @@ def load_meta(root: Path) -> tuple[DatasetMeta | None, list[str]]:
     """Everything under ``meta/`` with its problems; the meta is None when info or episodes are unusable."""
     problems: list[str] = []
     root = Path(root)
-    if not root.is_dir():
-        return None, [f"{root}: not a folder"]
+    if not root.is_dir():  # the callers name the root
+        return None, ["not a folder" if root.exists() else "no such folder"]
     info = load_info(root, problems)
     tasks = load_tasks(root, problems)
     if info is None:

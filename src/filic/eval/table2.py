@@ -422,7 +422,7 @@ def pooled_outs_report(outs: list[Path], folder: str = "eval", dataset: Path | N
             for v in VARIANTS:
                 ok, n = sum(evals[v][i]["successes"] for i in mine), sum(evals[v][i]["trials"] for i in mine)
                 pooled.append(f"{ok}/{n} ({100 * ok / n:.1f}%)" if n else "0/0")
-            lines.append(f"| `{root}` (seed {seed}) | {len(mine)} | " + " | ".join(pooled) + " |")
+            lines.append(f"| `{_shown(root)}` (seed {seed}) | {len(mine)} | " + " | ".join(pooled) + " |")
     lines += ["", *_comparison_table("comparison, pooled", _comparisons(results))]
     by_payload = successes_by_payload(evals, LoopProtocol.of(records[0][0]).payload_kg)
     if figure is not None:
@@ -545,6 +545,20 @@ def _bar_chart(path: Path, results: dict[str, dict[str, Any]], title: str,
     plt.close(fig)
 
 
+def p_text(p: float) -> str:
+    """A p-value as the reports print it: three decimals, "< 0.001" below that (never "0.000")."""
+    return "< 0.001" if p < 0.0005 else f"{p:.3f}"
+
+
+def _shown(path: Path) -> str:
+    """``path`` relative to the working folder where it lies under it (reports stay the same on every machine),
+    else as it is."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
 def _rate_cell(r: dict[str, Any]) -> str:
     lo, hi = r["ci95"]
     return f"{100 * r['success_rate']:.1f}% ({100 * lo:.1f}-{100 * hi:.1f})"
@@ -628,7 +642,7 @@ def _dagger_lines(results: dict[str, dict[str, Any]], dagger: dict[str, Any]) ->
         rollouts = ", ".join(f"{100 * x:.0f}%" for x in dagger["rollout_success"][v])
         lines.append(f"| {LABELS[v]} | {_rate_cell(r)} | {r['successes']}/{r['trials']} | {rollouts} | "
                      f"{100 * c['difference']:+.1f} ({100 * c['ci95_low']:+.1f} to {100 * c['ci95_high']:+.1f}), "
-                     f"p = {c['fisher_p']:.3f} |")
+                     f"p = {p_text(c['fisher_p'])} |")
     return [*lines, "", *_comparison_table("comparison after DAgger", dagger["comparisons"], " after DAgger")]
 
 
@@ -675,7 +689,7 @@ def _comparison_rows(comparisons: dict[str, dict[str, Any]]) -> list[str]:
         per_seed = c.get("per_seed_difference") or []
         seeds = f" (per seed {', '.join(f'{100 * d:+.0f}' for d in per_seed)})" if len(per_seed) > 1 else ""
         rows.append(f"| {name} | {100 * c['difference']:+.1f}{seeds} | {100 * c['ci95_low']:+.1f} to "
-                    f"{100 * c['ci95_high']:+.1f} | {c['fisher_p']:.3f} |")
+                    f"{100 * c['ci95_high']:+.1f} | {p_text(c['fisher_p'])} |")
     return rows
 
 
@@ -716,7 +730,7 @@ def _stratified_lines(comparisons: dict[str, dict[str, Any]], what: str = "") ->
         spread = (f"({100 * b['ci95_low']:+.1f} to {100 * b['ci95_high']:+.1f})" if b.get("sd", 1.0) > 0
                   else "(every training the same difference: no interval)")
         lines.append(f"| {name} | {100 * m['difference']:+.1f} | {100 * m['ci95_low']:+.1f} to "
-                     f"{100 * m['ci95_high']:+.1f} | {m['cmh_p']:.3f} | {100 * b['mean']:+.1f} {spread} |")
+                     f"{100 * m['ci95_high']:+.1f} | {p_text(m['cmh_p'])} | {100 * b['mean']:+.1f} {spread} |")
     return lines
 
 
@@ -1240,10 +1254,11 @@ def main(argv: list[str]) -> int:
         from filic.control.contact_search import ContactSearchConfig
 
         ContactSearchConfig.from_mm(args.contact_search_mm)
-    from filic.settings import parse_set
+    from filic.settings import parse_set, parse_size
 
     make_config(args.preset, **parse_set(args.set))  # unknown fields and bad values: one line, before anything
     image_size = args.image_size or ("240x320" if args.preset == "paper" else "96x128")
+    parse_size(image_size, "--image-size", even=True)  # as filic collect checks it, before the recording starts
     from filic.eval.rollout import check_device
 
     eval_device = check_device(args.eval_device)

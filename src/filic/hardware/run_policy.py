@@ -61,6 +61,7 @@ from filic.hardware.bringup import (
 )
 from filic.hardware.cameras import parse_camera
 from filic.outputs import prepare_out, progress_bar, summary, write_metrics
+from filic.settings import parse_size
 
 FIELDS = ("t_s", "x_m", "y_m", "z_m", "target_x_m", "target_y_m", "target_z_m", "fx_n", "fy_n", "fz_n",
           "holding", "policy_ms", "frames_stale")
@@ -102,16 +103,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _parse_size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise FilicError(f"--camera-size is WxH, e.g. 640x480, got {text!r}") from None
-    if not (16 <= w <= 4096 and 16 <= h <= 4096):
-        raise FilicError(f"--camera-size must be 16..4096 per side, got {text!r}")
-    return w, h
-
-
 def _parse_tcp(text: str) -> np.ndarray:
     try:
         tcp = np.array([float(x) for x in text.split(",")])
@@ -142,7 +133,7 @@ def _check(args: argparse.Namespace) -> None:
     for spec in args.camera:
         parse_camera(spec)
     args.device = check_device(args.device)
-    args.camera_size = _parse_size(args.camera_size)
+    args.camera_size = parse_size(args.camera_size, "--camera-size", layout="WxH")
     args.start_tcp = None if args.start_tcp is None else _parse_tcp(args.start_tcp)
 
 

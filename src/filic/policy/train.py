@@ -43,7 +43,7 @@ from filic.policy.dataset import ChunkDataset, StepBatchSampler, check_features,
 from filic.policy.distributed import DistContext
 from filic.policy.ema import WeightEMA
 from filic.policy.modeling_filic import FilicModel, FilicOutput, count_parameters
-from filic.settings import parse_set
+from filic.settings import parse_set, parse_size
 
 log = logging.getLogger(__name__)
 LOSS_WINDOW = 20  # final_train_loss = mean of the last LOSS_WINDOW step losses
@@ -100,11 +100,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
         except ValueError as exc:
             raise FilicError(f"--cue-indices must be comma-separated integers, got {args.cue_indices!r}") from exc
     if args.image_size:
-        try:
-            h, w = (int(v) for v in args.image_size.lower().split("x"))
-        except ValueError as exc:
-            raise FilicError(f"--image-size must be HxW, got {args.image_size!r}") from exc
-        out["image_size"] = (h, w)
+        out["image_size"] = parse_size(args.image_size, "--image-size")
     out.update(parse_set(args.set))
     return out
 
@@ -277,6 +273,7 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
             raise FilicError(f"--threads must be at least 1, got {args.threads}")
         torch.set_num_threads(args.threads)
     run = Path(args.out)
+    overrides = _overrides(args)  # bad values refused before the dataset is read
     ds = LeRobotDataset.open(args.dataset)
     state: dict[str, Any] = {}
     if args.resume:
@@ -291,7 +288,7 @@ def _train(args: argparse.Namespace, ctx: DistContext) -> int:
     else:
         if (run / "checkpoints" / ckpt.LAST).exists():
             raise FilicError(f"{run} already holds a training run; pass --resume or choose another --out")
-        base = make_config(args.preset or "cpu", args.variant or "pos_ef", **_overrides(args))
+        base = make_config(args.preset or "cpu", args.variant or "pos_ef", **overrides)
         cfg = config_for_dataset(base, ds.features, ds.camera_keys)
         # a FILIC recording's simulation settings, so that `filic eval` renders, runs the loop and draws its trials
         # the same way (other datasets add nothing): the record read once

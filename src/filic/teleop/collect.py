@@ -386,16 +386,6 @@ def _contact_viewer(env: Any) -> Any:
         return None
 
 
-def _image_size(text: str) -> tuple[int, int]:
-    try:
-        h, w = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise FilicError(f"--image-size takes HxW, e.g. 96x128, got {text!r}") from None
-    if h < 16 or w < 16 or h % 2 or w % 2:
-        raise FilicError(f"--image-size must be even and at least 16x16, got {text}")
-    return h, w
-
-
 def main(argv: list[str]) -> int:
     from filic.data.video import VIDEO_QUALITIES
     from filic.teleop.expert import EXPERT_SEARCHES
@@ -444,7 +434,7 @@ def main(argv: list[str]) -> int:
     if scripted_only and args.teleop:
         raise FilicError(f"teleoperation records the paper's task and loop: {scripted_only[0]} is for the scripted "
                          "expert only")
-    from filic.settings import parse_set
+    from filic.settings import parse_set, parse_size
     from filic.teleop.expert import expert_config
 
     expert_overrides = parse_set(args.expert_set, "--expert-set")
@@ -454,7 +444,7 @@ def main(argv: list[str]) -> int:
     from filic.sim.profiles import get_profile
 
     get_profile(args.profile)
-    image_hw = _image_size(args.image_size)
+    image_hw = parse_size(args.image_size, "--image-size", even=True)
     root = Path(args.out)
     root.mkdir(parents=True, exist_ok=True)
     if args.teleop:
