@@ -63,6 +63,15 @@ def _mean_reading(
     return np.mean(taus, axis=0), np.mean(qs, axis=0)
 
 
+def expected_load_delta(twin: DigitalTwin, q_unloaded: np.ndarray, q_loaded: np.ndarray, mass_kg: float) -> np.ndarray:
+    """The joint torques (Nm) a mass at the TCP adds by the model: ``g(q_loaded) + J(q_loaded)^T F - g(q_unloaded)``,
+    F = +m g on world z (the robot holds it up); the pose sags a little under the load, hence two poses."""
+    g0 = twin.gravity(q_unloaded)
+    g1 = twin.gravity(q_loaded)  # syncs the twin to q_loaded: the Jacobian below is the loaded pose's
+    wrench = np.array([0.0, 0.0, mass_kg * GRAVITY, 0.0, 0.0, 0.0])
+    return np.asarray(g1 + twin.jacobian().T @ wrench - g0)
+
+
 def calibrate_torque_scale(
     robot: RobotConfig,
     profile: str,
@@ -79,11 +88,7 @@ def calibrate_torque_scale(
         tau0, q_un = _mean_reading(Plant(robot, profile=profile, seed=seed + 2 * i), q0, settle_s, average_s)
         plant = Plant(robot, profile=profile, payloads=[Payload(mass_kg)], seed=seed + 2 * i + 1)
         tau1, q_lo = _mean_reading(plant, q0, settle_s, average_s)
-        g0 = twin.gravity(q_un)
-        g1 = twin.gravity(q_lo)
-        jac = twin.jacobian()
-        wrench = np.array([0.0, 0.0, mass_kg * GRAVITY, 0.0, 0.0, 0.0])
-        expected.append(g1 + jac.T @ wrench - g0)
+        expected.append(expected_load_delta(twin, q_un, q_lo, mass_kg))
         loaded.append(tau1)
         unloaded.append(tau0)
     return fit_torque_scale(np.array(loaded), np.array(unloaded), np.array(expected))
@@ -103,22 +108,38 @@ def identify_friction(robot: RobotConfig, profile: str, seconds: float = 8.0, to
     observer = MomentumObserver(DigitalTwin(robot))
     if torque_scale is not None:
         observer.torque_scale = np.asarray(torque_scale, dtype=float)
-    lo, hi = twin.model.jnt_range[:, 0], twin.model.jnt_range[:, 1]
-    room = np.minimum(robot.home_q_rad - lo, hi - robot.home_q_rad) - 0.1
-    amp = np.clip(room, 0.05, 0.5)
-    freq = 0.35 + 0.11 * np.arange(robot.n_joints)
+    excitation = FrictionExcitation(robot, twin)
     vs, residuals = [], []
     for tick in range(round(seconds * HOST_RATE_HZ)):
         t = tick / HOST_RATE_HZ
-        ramp = min(1.0, t / 1.0)
-        w = 2 * np.pi * freq
-        hold.tick(q_target=robot.home_q_rad + ramp * amp * np.sin(w * t), v_target=ramp * amp * w * np.cos(w * t))
+        hold.tick(*excitation.target(t))
         state = plant.read()
         observer.update(state)
-        if t > 1.5:
+        if t > excitation.warmup_s:
             vs.append(state.v)
             residuals.append(observer.residual.copy())
     return FrictionModel.identify(np.array(vs), np.array(residuals))
+
+
+class FrictionExcitation:
+    """The free motion friction is identified from: every joint on its own sinusoid about home (frequencies 0.35 +
+    0.11 j Hz, so velocities of both signs and many magnitudes occur; amplitude up to 0.5 rad, 0.1 rad inside the
+    joint's range), faded in over the first second; samples count after ``warmup_s``."""
+
+    warmup_s = 1.5
+
+    def __init__(self, robot: RobotConfig, twin: DigitalTwin) -> None:
+        lo, hi = twin.model.jnt_range[:, 0], twin.model.jnt_range[:, 1]
+        room = np.minimum(robot.home_q_rad - lo, hi - robot.home_q_rad) - 0.1
+        self.home = robot.home_q_rad.copy()
+        self.amplitude_rad = np.clip(room, 0.05, 0.5)
+        self.omega_rad_s = 2 * np.pi * (0.35 + 0.11 * np.arange(robot.n_joints))
+
+    def target(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(q rad, v rad/s) at ``t`` s from the start of the motion."""
+        ramp = min(1.0, t / 1.0)
+        amp, w = ramp * self.amplitude_rad, self.omega_rad_s
+        return self.home + amp * np.sin(w * t), amp * w * np.cos(w * t)
 
 
 @dataclass

@@ -53,14 +53,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seconds", type=float, default=10.0, help="how long to hold (s, default 10)")
     parser.add_argument("--estimator", default="inverse_dynamics",
                         help="the wrench estimator (filic.estimation.estimators.METHODS; default the paper's)")
+    parser.add_argument("--calibration", default=None, metavar="FILE",
+                        help="the arm's estimator calibration (filic hardware calibrate's calibration.json: torque "
+                             "scale and friction model; default none, the paper's estimator)")
     parser.add_argument("--push-n", type=float, default=None,
                         help="--sim only: push the tool down with this force (N) in the run's middle third "
                              "(default 10; 0: no push)")
     return parser
 
 
-def add_arm_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options that reach an arm (shared by ``hardware hold`` and ``hardware run``): robot, bus, sim, limit."""
+def add_arm_arguments(parser: argparse.ArgumentParser, force_limit: bool = True) -> None:
+    """The options that reach an arm (shared by ``hardware hold``, ``run`` and ``calibrate``): robot, bus, sim, and
+    with ``force_limit`` the estimated-force stop (the inner loop's; ``calibrate`` runs without that loop)."""
     parser.add_argument("--robot", default="airbot_play", help="robot config name or .toml path (its [motors])")
     parser.add_argument("--interface", default="socketcan",
                         help="python-can interface of the motor bus: socketcan (default), pcan, slcan, ...")
@@ -69,8 +73,9 @@ def add_arm_arguments(parser: argparse.ArgumentParser) -> None:
                         help="CAN bitrate for interfaces that set it (pcan, slcan); socketcan's is `ip link`'s")
     parser.add_argument("--sim", action="store_true",
                         help="the simulated arm behind MIT motors on a virtual CAN bus instead of hardware")
-    parser.add_argument("--force-limit-n", type=float, default=40.0,
-                        help="stop and hold the measured pose above this estimated force (N, default 40)")
+    if force_limit:
+        parser.add_argument("--force-limit-n", type=float, default=40.0,
+                            help="stop and hold the measured pose above this estimated force (N, default 40)")
     parser.add_argument("--reply-timeout-ms", type=float, default=None,
                         help="how long an exchange waits for the motors' replies (ms; default 3, with --sim 50)")
     parser.add_argument("--profile", default="default",
@@ -127,13 +132,17 @@ def hold(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     """Run the hold (see the module's docstring); returns the metrics (also written, with the trace, as it ends)."""
     from filic.control.runtime import ControlLoop, LoopConfig
     from filic.control.safety import SafetyConfig
+    from filic.estimation.calibration import EstimatorCalibration
     from filic.robots.config import RobotConfig
 
     config = RobotConfig.load(args.robot)
+    calibration = None if args.calibration is None else EstimatorCalibration.from_json(args.calibration,
+                                                                                        config.n_joints)
     rows: list[list[float]] = []
     holds: list[tuple[float, str]] = []
     metrics: dict[str, Any] = {"robot": config.name, "sim": args.sim, "seconds_asked": args.seconds,
-                               "estimator": args.estimator, "force_limit_n": args.force_limit_n}
+                               "estimator": args.estimator, "force_limit_n": args.force_limit_n,
+                               "calibration": args.calibration}
     with ExitStack() as stack:
         bank = None
         if args.sim:
@@ -144,6 +153,7 @@ def hold(args: argparse.Namespace, out: Path) -> dict[str, Any]:
             bank = stack.enter_context(PlantMotorBank(plant, sim_channel()))
         robot = open_arm(config, args, stack, bank)
         loop = ControlLoop(config, robot, LoopConfig(estimator=args.estimator, clock="wall", ground_truth=False,
+                                                     calibration=calibration,
                                                      safety=SafetyConfig(force_limit_n=args.force_limit_n)))
         stack.callback(loop.release)  # runs before the bus closes (the stack unwinds last in, first out)
         t_wall = time.perf_counter()

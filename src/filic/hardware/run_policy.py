@@ -5,7 +5,8 @@ What happens, in order:
 1. the policy loads and its inputs are checked against the cameras given (``--camera NAME=SOURCE``, one per
    camera the policy reads; ``filic.hardware.cameras``);
 2. the motors are enabled, the arm holds its pose with gravity feed-forward, the estimator tares (touch nothing),
-   with the inner loop the policy's demonstrations ran (estimator, load tare and feed-forward, decoupling);
+   with the inner loop the policy's demonstrations ran (estimator, load tare and feed-forward, decoupling; their
+   friction feed-forward needs the arm's ``--calibration``, ``filic hardware calibrate``);
 3. the arm moves to the task's start pose (``--start-tcp``, default the policy's training start, with the tool
    turned as in the demonstrations: the home pose's orientation) at ``--start-speed-mm-s`` and 0.3 rad/s;
 4. each 40 ms: the newest frames and observation in, one policy tick, its target to the loop. A tick whose
@@ -42,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from filic.errors import FilicError
+from filic.estimation.calibration import EstimatorCalibration
 from filic.eval.rollout import (
     DEFAULT_ACTION_STEPS,
     EXECUTION_MODES,
@@ -85,6 +87,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="a frame older than this is stale: the tick submits nothing (ms, default 200)")
     parser.add_argument("--seconds", type=float, default=None,
                         help="how long the policy runs (s of wall time; default the task's 12 s episode)")
+    parser.add_argument("--calibration", default=None, metavar="FILE",
+                        help="the arm's estimator calibration (filic hardware calibrate's calibration.json): with it "
+                             "the inner loop is the demonstrations' in full, friction feed-forward and stiction band "
+                             "included; without it both are off on hardware (--sim: the plant's own calibration)")
     parser.add_argument("--start-tcp", default=None, metavar="X,Y,Z",
                         help="the pose (m, base frame) to move to before the policy starts (default the task's)")
     parser.add_argument("--start-speed-mm-s", type=float, default=30.0,
@@ -181,6 +187,8 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     policy = FilicPolicy.load(args.checkpoint, backend=args.backend, num_threads=threads, device=device,
                               ensemble=ensemble, action_steps=resolve_action_steps(ensemble, args.action_steps))
     config = RobotConfig.load(args.robot)
+    calibration = (None if args.calibration is None
+                   else EstimatorCalibration.from_json(args.calibration, config.n_joints))
     names = [k.removeprefix("observation.images.") for k in policy.config.camera_keys]
     rows: list[list[float]] = []
     holds: list[tuple[float, str]] = []
@@ -188,7 +196,8 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     metrics: dict[str, Any] = {"checkpoint": str(args.checkpoint), "variant": policy.variant, "robot": config.name,
                                "sim": args.sim, "seconds_asked": args.seconds, "device": device, "threads": threads,
                                "execution": args.execution, "action_steps": policy.action_steps,
-                               "force_limit_n": args.force_limit_n, "cameras": sources or "rendered"}
+                               "force_limit_n": args.force_limit_n, "cameras": sources or "rendered",
+                               "calibration": args.calibration}
     infer_ms: list[float] = []
     work_ms: list[float] = []  # each tick's whole work: observation, frames, policy, target
     strip: list[np.ndarray] = []  # the cameras every STRIP_EVERY ticks, one above the other
@@ -204,9 +213,14 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
                                                     args.max_frame_age_ms / 1e3))
         scene = _SimScene(policy, args, stack) if args.sim else None
         robot = open_arm(config, args, stack, scene.bank if scene is not None else None)
-        base = scene.loop_config if scene is not None else _hardware_loop_config(policy)
+        if scene is not None:
+            base = scene.loop_config if calibration is None else dataclasses.replace(scene.loop_config,
+                                                                                    calibration=calibration)
+        else:
+            base = _hardware_loop_config(policy, calibration)
         cfg = dataclasses.replace(base, clock="wall", ground_truth=False,
                                   safety=SafetyConfig(force_limit_n=args.force_limit_n))
+        metrics.update(friction_compensation=cfg.friction_compensation, estimator_stiction=cfg.estimator_stiction)
         thread = stack.enter_context(LoopThread(ControlLoop(config, robot, cfg)))
         period = 1.0 / policy.fps
         t_wall = time.perf_counter()
@@ -283,15 +297,17 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     return metrics
 
 
-def _hardware_loop_config(policy: Any) -> Any:
+def _hardware_loop_config(policy: Any, calibration: Any = None) -> Any:
     """The inner loop of the policy's demonstrations, on hardware: the estimator, decoupling, load tare and feed-
-    forward as recorded; no calibration (the sim's came from the plant), so neither the friction feed-forward nor
-    the stiction band, which need one."""
+    forward as recorded. The friction feed-forward and the stiction band need the arm's ``calibration``
+    (``filic hardware calibrate``; the sim's came from the plant): without one both are off."""
     from filic.eval.rollout import env_config_of
     from filic.sim.env import loop_config_of
 
     recorded = env_config_of(policy.config, render=False)
-    return loop_config_of(dataclasses.replace(recorded, friction_compensation=0.0, estimator_stiction=False))
+    if calibration is None:
+        recorded = dataclasses.replace(recorded, friction_compensation=0.0, estimator_stiction=False)
+    return loop_config_of(recorded, calibration)
 
 
 def _move_to(thread: Any, goal: np.ndarray, goal_rot: np.ndarray, speed_m_s: float, period: float) -> float:
