@@ -183,6 +183,49 @@ def test_eval_runs_the_inner_loop_as_the_demonstrations_were_recorded(tiny_run, 
                  "--friction-compensation", "1.5"]) == 2
 
 
+def test_eval_takes_the_estimators_calibration_from_a_file_or_runs_without_one(tiny_run, tmp_path, capsys):
+    """``--calibration FILE`` replaces the plant's calibration (``filic hardware calibrate``'s output); ``none`` runs
+    the loop of an uncalibrated arm: no torque scale, no friction model, the recorded friction feed-forward off."""
+    import shutil
+
+    import numpy as np
+
+    from filic.estimation.calibration import EstimatorCalibration
+    from filic.estimation.friction import FrictionModel
+    from filic.eval import rollout
+    from filic.policy import checkpoint as ckpt
+
+    step = tmp_path / "fc"
+    shutil.copytree(ckpt.resolve(tiny_run), step)
+    config = json.loads((step / ckpt.CONFIG_FILE).read_text())
+    config["extra"].update(friction_compensation=1.0)
+    (step / ckpt.CONFIG_FILE).write_text(json.dumps(config))
+    made = EstimatorCalibration(np.array([1.0, 1.1, 0.9, 1.0, 1.0, 1.0]),
+                                FrictionModel(np.full(6, 0.3), np.full(6, 0.1)))
+    made.to_json(tmp_path / "cal.json")
+    _, env = rollout.worker_setup(str(step), "default", "torch", False, calibration=str(tmp_path / "cal.json"))
+    env.reset(seed=0)
+    assert env.loop.estimator.torque_scale.tolist() == [1.0, 1.1, 0.9, 1.0, 1.0, 1.0]
+    assert env.loop.friction_ff is not None
+    rollout._CACHE.clear()
+    out = tmp_path / "none"
+    assert main(["eval", "--checkpoint", str(step), "--trials", "1", "--out", str(out), "--workers", "1",
+                 "--backend", "torch", "--calibration", "none"]) == 0
+    done = json.loads((out / "metrics.json").read_text())
+    assert (done["calibration"], done["friction_compensation"]) == ("none", 0.0)
+    _, env = rollout.worker_setup(str(step), "default", "torch", False, friction_compensation=0.0, calibration="none")
+    assert env.calibration is None and env.loop.friction_ff is None
+    assert env.loop.estimator.torque_scale.tolist() == [1.0] * 6
+    rollout._CACHE.clear()
+    capsys.readouterr()
+    assert main(["eval", "--checkpoint", str(step), "--trials", "1", "--out", str(tmp_path / "b1"),
+                 "--calibration", "none", "--friction-compensation", "0.5"]) == 2
+    assert "drop --friction-compensation" in capsys.readouterr().err
+    assert main(["eval", "--checkpoint", str(step), "--trials", "1", "--out", str(tmp_path / "b2"),
+                 "--calibration", str(tmp_path / "nowhere.json")]) == 2
+    assert "unreadable calibration file" in capsys.readouterr().err
+
+
 def test_dagger_refuses_a_policy_trained_on_another_estimate(tiny_run, tmp_path, capsys):
     """The rollouts run with the demonstrations' estimator: a policy trained on another one's wrench is refused."""
     import shutil

@@ -41,6 +41,7 @@ from filic.control.contact_search import ContactSearch, ContactSearchConfig
 from filic.data.collection import camera_supersample_of, wrist_fovy_of
 from filic.data.protocol import LoopProtocol
 from filic.errors import FilicError
+from filic.estimation.calibration import EstimatorCalibration
 from filic.estimation.estimators import METHODS
 from filic.eval.failures import failure_summary
 from filic.eval.landing import LandingTracker, landing_summary
@@ -77,10 +78,12 @@ class TrialJob:
     latent: str = "zero"  # the CVAE latent: "zero" (ACT) or "episode" (a draw from the prior per trial)
     clock_limit_s: float | None = None  # ``episode_time`` policies: the time they read stops here (s; None: runs on)
     device: str = "cpu"  # where the policy runs: cpu, or cuda (the torch backend on the GPU)
+    calibration: str | None = None  # the estimator's calibration: None the plant's, a calibration.json, or "none"
 
 
 _CACHE: dict[str, Any] = {}
 DEVICES = ("cpu", "cuda")  # where ``filic eval`` runs the policy
+NO_CALIBRATION = "none"  # ``--calibration none``: the loop of an arm not yet calibrated
 
 
 def check_device(device: str) -> str:
@@ -127,18 +130,22 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
                   estimator: str | None = None,
                   friction_compensation: float | None = None,
                   action_steps: int | None = None, latent: str = "zero",
-                  clock_limit_s: float | None = None, device: str = "cpu") -> tuple[Any, Any]:
+                  clock_limit_s: float | None = None, device: str = "cpu",
+                  calibration: str | None = None) -> tuple[Any, Any]:
     """The policy and its environment, cached per worker process. ``image_hw``: render at this size (a
     recording's, for ``filic dagger``) instead of the policy's input size; the policy resizes either way.
     ``friction_compensation``: the inner loop's Coulomb feed-forward (``filic.control.friction_compensation``);
     None runs it as the policy's demonstrations were recorded; so does ``estimator`` None (the wrench estimator,
-    ``filic.estimation.estimators.METHODS``)."""
+    ``filic.estimation.estimators.METHODS``). ``calibration``: the estimator's calibration, None the one the
+    environment measures on its plant (as in the demonstrations), a ``filic hardware calibrate`` file, or ``"none"``
+    (no calibration: the loop an arm runs before it is calibrated; ``evaluate`` turns the friction feed-forward off
+    with it)."""
     import torch
 
     torch.set_num_threads(1)
     action_steps = resolve_action_steps(ensemble, action_steps)
     key = (f"{checkpoint}|{profile}|{backend}|{ensemble}|{image_hw}|{estimator}|{friction_compensation}|{action_steps}"
-           f"|{latent}|{clock_limit_s}|{device}")
+           f"|{latent}|{clock_limit_s}|{device}|{calibration}")
     if _CACHE.get("key") != key:
         from filic.policy.inference import FilicPolicy
         from filic.sim.env import PegInHoleEnv
@@ -148,7 +155,10 @@ def worker_setup(checkpoint: str, profile: str, backend: str, ensemble: bool,
 
         policy = FilicPolicy.load(checkpoint, backend=backend, ensemble=ensemble, action_steps=action_steps,
                                   latent=latent, clock_limit_s=clock_limit_s, device=device)
-        env = PegInHoleEnv(env_config_of(policy.config, profile, image_hw, estimator, friction_compensation))
+        env_config = env_config_of(policy.config, profile, image_hw, estimator, friction_compensation)
+        env = PegInHoleEnv(dataclasses.replace(env_config, calibrate=calibration is None))
+        if calibration not in (None, NO_CALIBRATION):
+            env.calibration = EstimatorCalibration.from_json(calibration, env.robot.n_joints)
         first, _ = env.reset(seed=0)
         policy.check_features({k: {"shape": list(np.shape(v))} for k, v in first.items()},
                               what="the peg-in-hole environment")
@@ -161,7 +171,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     policy, env = worker_setup(job.checkpoint, job.profile, job.backend, job.ensemble,
                                estimator=job.estimator, friction_compensation=job.friction_compensation,
                                action_steps=job.action_steps, latent=job.latent, clock_limit_s=job.clock_limit_s,
-                               device=job.device)
+                               device=job.device, calibration=job.calibration)
     obs, start = env.reset(seed=job.seed)
     policy.reset(seed=job.seed)
     strip: list[np.ndarray] = []
@@ -289,7 +299,8 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
              execution: str = "chunk", trace_trials: tuple[int, ...] = (),
              friction_compensation: float | None = None, action_steps: int | None = None,
              estimator: str | None = None, contact_search_m: float = 0.0, latent: str = "zero",
-             clock_limit_s: float | None = None, device: str = "cpu") -> dict[str, Any]:
+             clock_limit_s: float | None = None, device: str = "cpu",
+             calibration: str | None = None) -> dict[str, Any]:
     """Run ``trials`` seeded trials (in ``workers`` processes); writes failures (and ``OUT/traces/`` of the
     trials in ``trace_trials``) and returns the metrics. ``friction_compensation``, ``estimator`` None: as
     recorded. ``contact_search_m`` > 0: the targets follow a spiral of this start radius (m) while the tool is
@@ -298,7 +309,9 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
     ``DEFAULT_ACTION_STEPS``; temporal ensembling takes only 1). ``latent``: the CVAE's z, ``zero`` (ACT) or
     ``episode`` (one draw from the prior per trial, seeded by the trial's seed; ``FilicPolicy``).
     ``clock_limit_s``: a policy trained with the episode clock reads at most this time (s; None: the true time).
-    ``device``: where the policy runs, ``cpu`` or ``cuda`` (each worker process on the one GPU, torch backend)."""
+    ``device``: where the policy runs, ``cpu`` or ``cuda`` (each worker process on the one GPU, torch backend).
+    ``calibration``: the estimator's calibration (``worker_setup``); ``"none"`` also turns the friction
+    feed-forward off, which needs one."""
     checkpoint = str(checkpoint)
     from filic.policy.inference import FilicPolicy
 
@@ -318,6 +331,15 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
     # as trained unless given; a feed-forward outside 0..1 is a FilicError
     loop = LoopProtocol.of(loaded.config.extra).replace(estimator=estimator,
                                                         friction_compensation=friction_compensation)
+    if calibration == NO_CALIBRATION:
+        if friction_compensation:
+            raise FilicError("--calibration none runs without the friction feed-forward, which needs a calibration: "
+                             "drop --friction-compensation")
+        loop = loop.replace(friction_compensation=0.0)
+    elif calibration is not None:
+        from filic.robots.config import RobotConfig
+
+        EstimatorCalibration.from_json(calibration, RobotConfig.load(env_config_of(loaded.config).robot).n_joints)
     friction_compensation, estimator = loop.friction_compensation, loop.estimator
     if estimator not in METHODS:
         raise FilicError(f"unknown estimator {estimator!r} (known: {', '.join(METHODS)})")
@@ -328,7 +350,8 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         raise FilicError(f"trial {bad[0]} cannot be traced: the trials are 0..{trials - 1}")
     jobs = [TrialJob(checkpoint, i, seed + i, profile, backend, ensemble, trace=i in trace_trials,
                      friction_compensation=friction_compensation, action_steps=action_steps, estimator=estimator,
-                     contact_search_m=contact_search_m, latent=latent, clock_limit_s=clock_limit_s, device=device)
+                     contact_search_m=contact_search_m, latent=latent, clock_limit_s=clock_limit_s, device=device,
+                     calibration=calibration)
             for i in range(trials)]
     t0 = time.perf_counter()
     results: list[dict[str, Any]] = []
@@ -367,6 +390,7 @@ def evaluate(checkpoint: str | Path, trials: int, out: Path, workers: int = 1, s
         "latent": latent,
         "clock_limit_s": clock_limit_s,
         "device": device,
+        "calibration": calibration if calibration is not None else "plant",
         "backend": loaded.backend,
         "seconds": time.perf_counter() - t0,
         "per_trial": results,
@@ -396,6 +420,11 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--friction-compensation", type=float, default=None, metavar="C",
                         help="inner-loop Coulomb feed-forward, fraction 0..1 of the identified level (default: as "
                              "the policy's demonstrations were recorded)")
+    parser.add_argument("--calibration", default=None, metavar="FILE|none",
+                        help="the estimator's calibration: default the one each environment measures on its plant "
+                             "(as in the demonstrations); a filic hardware calibrate calibration.json; or none, the "
+                             "loop an arm runs uncalibrated (no torque scale, no friction model, no friction "
+                             "feed-forward)")
     parser.add_argument("--estimator", default=None, choices=METHODS,
                         help="the wrench estimator of the loop (default: the one the policy's demonstrations were "
                              "recorded with)")
@@ -429,7 +458,7 @@ def main(argv: list[str]) -> int:
                        execution=args.execution, trace_trials=trace_trials,
                        friction_compensation=args.friction_compensation, action_steps=args.action_steps,
                        estimator=args.estimator, contact_search_m=args.contact_search_mm / 1000, latent=args.latent,
-                       clock_limit_s=args.clock_limit_s, device=args.device)
+                       clock_limit_s=args.clock_limit_s, device=args.device, calibration=args.calibration)
     write_metrics(out, metrics)
     lo, hi = metrics["ci95"]
     ended = ", ".join(f"{n} {o}" for o, n in metrics["failures"]["counts"].items() if n)
