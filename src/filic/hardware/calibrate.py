@@ -31,6 +31,7 @@ Writes:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import threading
 import time
@@ -95,7 +96,8 @@ class ArmHold:
         return state
 
     def tick(self, q_target: np.ndarray, v_target: np.ndarray | None = None) -> Any:
-        """One host period towards ``q_target`` (rad) at ``v_target`` (rad/s); returns the reading after it."""
+        """One host period towards ``q_target`` (rad) at ``v_target`` (rad/s); returns the reading after it, stamped
+        with the hold's time (ticks / 250 Hz, s)."""
         from filic.robots.interface import MitCommand
 
         state = self._screen(self.robot.read())
@@ -113,7 +115,9 @@ class ArmHold:
             elif wait < -self.period_s:
                 self.overruns += 1
                 self._deadline = time.perf_counter()
-        return self.robot.read()
+        # on the loop's clock, as ControlLoop gives its estimator: the reply's own stamp is the host's receipt time,
+        # which over a simulated bus is not the plant's
+        return dataclasses.replace(self.robot.read(), t=self.ticks / HOST_HZ)
 
     def ramp_to(self, q_goal: np.ndarray, speed_rad_s: float) -> None:
         """Move every joint on a straight line in joint space to ``q_goal`` (rad), the fastest at ``speed_rad_s``."""
