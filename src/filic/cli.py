@@ -39,6 +39,10 @@ ROUTES: dict[tuple[str, ...], tuple[str, str]] = {
         "filic.hardware.calibrate:main",
         "the estimator's calibration of an arm over its bus: torque constants (known mass), friction (--sim too)",
     ),
+    ("hardware", "collect"): (
+        "filic.hardware.collect:main",
+        "record teleoperated demonstrations on the arm (cameras, haptics, the inner loop in its own thread; --sim too)",
+    ),
     ("collect",): ("filic.teleop.collect:main", "record demonstrations as a LeRobotDataset v3.0"),
     ("dagger",): ("filic.teleop.dagger:main", "the expert relabels a policy's rollouts (one DAgger round)"),
     ("dataset", "check"): ("filic.data.check:main", "validate a LeRobotDataset v3.0 folder"),

@@ -49,6 +49,7 @@ from filic.eval.rollout import (
     EXECUTION_MODES,
     STRIP_EVERY,
     check_device,
+    env_config_of,
     resolve_action_steps,
     save_strip,
 )
@@ -57,11 +58,11 @@ from filic.hardware.bringup import (
     check_arm_arguments,
     loop_figures,
     open_arm,
-    sim_channel,
     track_hold,
     write_trace,
 )
 from filic.hardware.cameras import parse_camera
+from filic.hardware.sim_scene import SimScene
 from filic.outputs import prepare_out, progress_bar, summary, write_metrics
 from filic.settings import parse_size
 
@@ -143,33 +144,6 @@ def _check(args: argparse.Namespace) -> None:
     args.start_tcp = None if args.start_tcp is None else _parse_tcp(args.start_tcp)
 
 
-class _SimScene:
-    """``--sim``: the peg-in-hole plant behind a virtual CAN bus, rendered and judged from copies of its state."""
-
-    def __init__(self, policy: Any, args: argparse.Namespace, stack: ExitStack) -> None:
-        import mujoco
-
-        from filic.eval.rollout import env_config_of
-        from filic.sim.env import PegInHoleEnv
-        from filic.sim.motor_bus import PlantMotorBank
-
-        self.env = PegInHoleEnv(env_config_of(policy.config, args.profile, render=not args.camera))
-        stack.callback(self.env.close)
-        self.hole_xy = self.env.reset_task(args.seed)
-        self.bank = stack.enter_context(PlantMotorBank(self.env.plant, sim_channel()))
-        self.data = mujoco.MjData(self.env.plant.model)
-        self.loop_config = self.env.loop_config()
-
-    def observe(self, render: bool = True) -> tuple[dict[str, np.ndarray], bool, np.ndarray]:
-        """The rendered frames (none with --camera sources or ``render`` False), whether the peg is in, and the
-        true wrench."""
-        self.bank.snapshot(self.data)
-        frames = ({} if self.env.cameras is None or not render else
-                  {f"observation.images.{k}": v for k, v in self.env.cameras.render(self.data).items()})
-        tcp = self.data.site_xpos[self.env.plant.tcp_site]
-        return frames, self.env.task.success(tcp), self.bank.true_wrench()
-
-
 def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     """Run the policy on the arm (see the module's docstring); returns the metrics (also written, with the trace)."""
     from filic.control.loop_thread import LoopThread
@@ -211,7 +185,8 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
                                  f"{', '.join(given)}")
             cameras = stack.enter_context(CameraSet(args.camera, args.camera_size, args.camera_fps,
                                                     args.max_frame_age_ms / 1e3))
-        scene = _SimScene(policy, args, stack) if args.sim else None
+        scene = (SimScene(env_config_of(policy.config, args.profile, render=not args.camera), args.seed, stack)
+                 if args.sim else None)
         robot = open_arm(config, args, stack, scene.bank if scene is not None else None)
         if scene is not None:
             base = scene.loop_config if calibration is None else dataclasses.replace(scene.loop_config,
