@@ -52,6 +52,8 @@ def test_a_session_saves_discards_and_resumes(tmp_path: Path, monkeypatch: pytes
                                                                       (True, "saved")]
     assert record["source"] == "hardware_sim" and record["estimator"] == "inverse_dynamics"
     assert record["episodes"] == 2 and record["image_hw"] == [32, 48]
+    (session,) = record["sessions"]
+    assert session["saved"] == 2 and session["ticks"] == 61 and session["lost_replies"] == [0] * 6
     data = pq.read_table(root / "data" / "chunk-000" / "file-000.parquet").to_pydict()
     action = np.array(data["action"])
     assert np.all(np.diff(action[:18, 2]) < 0)  # the target goes down with the device, 0.36 mm a tick

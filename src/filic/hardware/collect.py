@@ -165,7 +165,7 @@ def collect(args: argparse.Namespace, loop: Any) -> dict[str, Any]:
     from filic.control.safety import SafetyConfig
     from filic.data.collection import collection_path
     from filic.estimation.calibration import EstimatorCalibration
-    from filic.hardware.bringup import open_arm, track_hold
+    from filic.hardware.bringup import loop_figures, open_arm, track_hold
     from filic.hardware.cameras import CameraSet, StaleFrame
     from filic.hardware.run_policy import _move_to
     from filic.hardware.sim_scene import SimScene
@@ -228,7 +228,11 @@ def collect(args: argparse.Namespace, loop: Any) -> dict[str, Any]:
         deadline = time.perf_counter()
         print("filic: press record to start an episode, record again to save it, discard to drop it, quit to end",
               flush=True)
+        work_ms: list[float] = []
+        late = 0
+        t_loop = time.perf_counter()
         while saved_now < args.episodes:
+            t_tick = time.perf_counter()
             obs = thread.observe()
             frames: dict[str, np.ndarray] = {}
             truth = np.zeros(6)
@@ -289,17 +293,24 @@ def collect(args: argparse.Namespace, loop: Any) -> dict[str, Any]:
             if end == "quit" or teleop.quit_requested:
                 break
             state = "recording" if recording else "idle"
-            bar.set_postfix_str(f"{state} {writer.buffered_frames / fps:.1f} s, |F| {teleop.force_n:.1f} N"
-                                f"{', ' + track_hold(holds, obs) if obs.holding else ''}", refresh=False)
+            bar.set_postfix_str(f"{state} {writer.buffered_frames / fps:.1f} s, {track_hold(holds, obs)}",
+                                refresh=False)
+            work_ms.append((time.perf_counter() - t_tick) * 1e3)
             deadline += period
             wait = deadline - time.perf_counter()
             if wait > 0:
                 time.sleep(wait)
-            else:
+            else:  # over the 40 ms: the next tick starts now, the dataset's frames stay one tick apart
+                late += 1
                 deadline = time.perf_counter()
         thread.close()
         if thread.error is not None:
             raise FilicError(f"the control loop stopped: {thread.error}")
+        session = {"saved": saved_now, "ticks": len(work_ms), "late_ticks": late,
+                   "tick_work_ms_median": float(np.median(work_ms)) if work_ms else None,
+                   "tick_work_ms_p95": float(np.percentile(work_ms, 95)) if work_ms else None,
+                   **loop_figures(thread.loop, robot, holds, time.perf_counter() - t_loop)}
+        record.setdefault("sessions", []).append(session)
     record["episodes"] = writer.num_episodes
     write_json(collection_path(root), record)
     record["saved_this_session"] = saved_now
@@ -316,6 +327,8 @@ def main(argv: list[str]) -> int:
     args = build_parser().parse_args(argv)
     loop = _check(args)
     record = collect(args, loop)
+    session = record["sessions"][-1]
     summary(f"hardware collect: {record['saved_this_session']} episodes saved this session, {record['episodes']} in "
-            f"the dataset -> {args.out} (filic train --dataset {args.out})")
+            f"the dataset; {session['late_ticks']} of {session['ticks']} ticks late (work p95 "
+            f"{session['tick_work_ms_p95'] or 0:.1f} ms) -> {args.out} (filic train --dataset {args.out})")
     return 0
