@@ -178,13 +178,13 @@ def collect(args: argparse.Namespace, loop: Any) -> dict[str, Any]:
     from filic.teleop.teleop_source import TeleopSource
 
     root = Path(args.out)
-    root.mkdir(parents=True, exist_ok=True)
     config = RobotConfig.load(args.robot)
     calibration = (None if args.calibration is None
                    else EstimatorCalibration.from_json(args.calibration, config.n_joints))
+    device = _make_device(args.device)  # FilicError without a display / joystick: before anything is written
+    root.mkdir(parents=True, exist_ok=True)
     writer, record = _open_recording(root, args, loop, SOURCE_SIM if args.sim else SOURCE_HARDWARE)
     record["cameras"] = dict(_camera_sources(args)) or "rendered"
-    device = _make_device(args.device)  # FilicError without a display / joystick
     haptic: Any = FakeHapticDevice()
     if args.device == "gamepad":
         try:

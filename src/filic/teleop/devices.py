@@ -132,7 +132,7 @@ class KeyboardDevice:
         if driver in _HEADLESS_DRIVERS and not allow_headless:
             pygame.display.quit()
             raise FilicError(f"keyboard teleop needs a display (SDL video driver is {driver!r}: no DISPLAY or "
-                             "WAYLAND_DISPLAY); run it on a desktop or use --teleop gamepad")
+                             "WAYLAND_DISPLAY); run it on a desktop or teleoperate with a gamepad")
         self.screen = pygame.display.set_mode(window_size)
         pygame.display.set_caption("filic teleop: arrows x/y, W/S z, space record, backspace discard, esc quit")
         k = pygame

@@ -147,7 +147,8 @@ def open_joystick(index: int = 0) -> Any:
     pygame.joystick.init()
     count = pygame.joystick.get_count()
     if count == 0:
-        raise FilicError("no joystick/gamepad connected (pygame sees none); plug one in or use --teleop keyboard")
+        raise FilicError("no joystick/gamepad connected (pygame sees none); plug one in or teleoperate with the "
+                         "keyboard")
     if not 0 <= index < count:
         raise FilicError(f"joystick index {index} out of range: {count} connected")
     joy = pygame.joystick.Joystick(index)
