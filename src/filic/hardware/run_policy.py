@@ -35,6 +35,7 @@ import argparse
 import dataclasses
 import math
 import os
+import sys
 import time
 from contextlib import ExitStack
 from pathlib import Path
@@ -193,6 +194,10 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
                                                                                     calibration=calibration)
         else:
             base = _hardware_loop_config(policy, calibration)
+            recorded = env_config_of(policy.config, render=False).friction_compensation
+            if calibration is None and recorded > 0:
+                print(f"filic: the demonstrations ran {recorded:g} x the friction feed-forward; without --calibration "
+                      "(filic hardware calibrate) it is off here", file=sys.stderr, flush=True)
         cfg = dataclasses.replace(base, clock="wall", ground_truth=False,
                                   safety=SafetyConfig(force_limit_n=args.force_limit_n))
         metrics.update(friction_compensation=cfg.friction_compensation, estimator_stiction=cfg.estimator_stiction)
