@@ -51,6 +51,7 @@ def test_a_session_saves_discards_and_resumes(tmp_path: Path, monkeypatch: pytes
     assert [(a["saved"], a["ended"]) for a in record["attempts"]] == [(True, "saved"), (False, "discarded"),
                                                                       (True, "saved")]
     assert record["source"] == "hardware_sim" and record["estimator"] == "inverse_dynamics"
+    assert record["robot"] == json.loads((root / "meta" / "info.json").read_text())["robot_type"] == "airbot_play"
     assert record["episodes"] == 2 and record["image_hw"] == [32, 48]
     (session,) = record["sessions"]
     assert session["saved"] == 2 and session["ticks"] == 61 and session["lost_replies"] == [0] * 6

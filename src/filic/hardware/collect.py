@@ -142,7 +142,8 @@ def _resized(frames: dict[str, np.ndarray], image_hw: tuple[int, int]) -> dict[s
     return out
 
 
-def _open_recording(root: Path, args: argparse.Namespace, loop: Any, source: str) -> tuple[Any, dict[str, Any]]:
+def _open_recording(root: Path, args: argparse.Namespace, loop: Any, source: str,
+                    robot_type: str) -> tuple[Any, dict[str, Any]]:
     """The dataset writer (new or resumed) and its record, refusing a dataset recorded another way."""
     from filic.data.collection import check_protocol, load_collection
     from filic.teleop.collect import open_writer
@@ -151,9 +152,11 @@ def _open_recording(root: Path, args: argparse.Namespace, loop: Any, source: str
     if record["attempts"] and record.get("source") != source:
         raise FilicError(f"{root} was recorded by {record.get('source') or 'filic collect'}, not {source}: record "
                          "into a new folder")
+    if record["attempts"] and record.get("robot", robot_type) != robot_type:
+        raise FilicError(f"{root} was recorded on {record['robot']}, not {robot_type}: record into a new folder")
     check_protocol(root, record, loop)
-    writer = open_writer(root, args.image_hw, args.video)
-    record.update(source=source, robot=args.robot, image_hw=list(args.image_hw), video=writer.video_quality,
+    writer = open_writer(root, args.image_hw, args.video, robot_type)
+    record.update(source=source, robot=robot_type, image_hw=list(args.image_hw), video=writer.video_quality,
                   **loop.to_record())
     return writer, record
 
@@ -183,7 +186,7 @@ def collect(args: argparse.Namespace, loop: Any) -> dict[str, Any]:
                    else EstimatorCalibration.from_json(args.calibration, config.n_joints))
     device = _make_device(args.device)  # FilicError without a display / joystick: before anything is written
     root.mkdir(parents=True, exist_ok=True)
-    writer, record = _open_recording(root, args, loop, SOURCE_SIM if args.sim else SOURCE_HARDWARE)
+    writer, record = _open_recording(root, args, loop, SOURCE_SIM if args.sim else SOURCE_HARDWARE, config.name)
     record["cameras"] = dict(_camera_sources(args)) or "rendered"
     haptic: Any = FakeHapticDevice()
     if args.device == "gamepad":

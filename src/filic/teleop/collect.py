@@ -199,7 +199,8 @@ def pool_results(fn: Callable[[Any], dict[str, Any]], jobs: Sequence[Any], worke
             raise
 
 
-def open_writer(root: Path, image_hw: tuple[int, int], video: str | None) -> LeRobotDatasetWriter:
+def open_writer(root: Path, image_hw: tuple[int, int], video: str | None,
+                robot_type: str = "airbot_play") -> LeRobotDatasetWriter:
     """Resume the dataset at ``root`` (same features, same video quality) or create it there.
 
     ``video``: ``compact`` (the default for a new dataset) or ``lossless`` (``filic.data.video``); None on a
@@ -208,7 +209,7 @@ def open_writer(root: Path, image_hw: tuple[int, int], video: str | None) -> LeR
     from filic.data.video import video_config
 
     if not (root / "meta" / "info.json").exists():
-        return LeRobotDatasetWriter.create(root, fps=25, features=dataset_features(image_hw), robot_type="airbot_play",
+        return LeRobotDatasetWriter.create(root, fps=25, features=dataset_features(image_hw), robot_type=robot_type,
                                            use_videos=True, video=video_config(video or "compact"))
     writer = LeRobotDatasetWriter.resume(root)
     want = dataset_features(image_hw)
