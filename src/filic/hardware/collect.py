@@ -12,10 +12,9 @@ The device's buttons run the session:
 - **quit** ends the session (an episode being recorded is dropped; the saved ones stay).
 
 An episode also ends and is saved at ``--max-seconds``. A camera whose frames go stale while recording drops the
-episode (a frame held over would be garbage in the data), and the loop's watchdog holds the arm until frames and
-commands come again. Nothing saved is lost: every saved episode is complete on disk, an interrupted session (Ctrl-C,
-an error) keeps them, and the same ``--out`` resumes the dataset (it must have been recorded with the same loop,
-image size and source).
+episode (a frame held over would be garbage in the data); the operator drives on, seeing the arm. Nothing saved is
+lost: every saved episode is complete on disk, an interrupted session (Ctrl-C, an error) keeps them, and the same
+``--out`` resumes the dataset (it must have been recorded with the same loop, image size, source and arm).
 
 The inner loop is the paper's unless the loop flags say otherwise (``filic collect``'s: estimator, friction
 feed-forward, compliance decoupling, load tare and feed-forward); the friction feed-forward needs the arm's
@@ -227,7 +226,7 @@ def collect(args: argparse.Namespace, loop: Any) -> dict[str, Any]:
         holds: list[tuple[float, str]] = []
         bar = progress_bar(args.episodes, "episodes")
         stack.callback(bar.close)
-        recording, inserted, dropped = False, False, ""
+        recording, inserted = False, False
         deadline = time.perf_counter()
         print("filic: press record to start an episode, record again to save it, discard to drop it, quit to end",
               flush=True)
@@ -237,33 +236,30 @@ def collect(args: argparse.Namespace, loop: Any) -> dict[str, Any]:
         while saved_now < args.episodes:
             t_tick = time.perf_counter()
             obs = thread.observe()
-            frames: dict[str, np.ndarray] = {}
-            truth = np.zeros(6)
-            if scene is not None:
-                frames, now_in, truth = scene.observe()
-                inserted = inserted or (recording and now_in)
-            stale = False
-            try:
-                if cameras is not None:
-                    frames = _resized(cameras.frames(), args.image_hw)
-            except StaleFrame as exc:
-                stale, dropped = True, str(exc)
             target = teleop.next_target(obs)
-            if not stale:
-                thread.submit(target)
+            thread.submit(target)  # the operator drives whatever the cameras do (they see the arm themselves)
             end = ""
             for event in teleop.pop_events():
                 if event == "start" and not recording:
-                    recording, inserted, dropped = True, False, ""
+                    recording, inserted = True, False
                 elif event == "stop" and recording:
                     end = "saved"
                 elif event in ("discard", "quit") and recording:
                     end = "discarded"
                 if event == "quit":
                     end = end or "quit"
-            if recording and not end:
-                if stale:
+            if recording and not end:  # the frames only while recording: rendering a sim scene takes most of a tick
+                frames: dict[str, np.ndarray] = {}
+                truth = np.zeros(6)
+                try:
+                    if scene is not None:
+                        frames, now_in, truth = scene.observe(render=cameras is None)
+                        inserted = inserted or now_in
+                    if cameras is not None:
+                        frames = _resized(cameras.frames(), args.image_hw)
+                except StaleFrame as exc:
                     end = "camera stale"
+                    print(f"filic: episode dropped: {exc}", flush=True)
                 else:
                     observation = {**loop_observation(obs), **frames}
                     if scene is not None:
@@ -283,8 +279,6 @@ def collect(args: argparse.Namespace, loop: Any) -> dict[str, Any]:
                     bar.update()
                 else:
                     writer.discard_episode()
-                    if end == "camera stale":
-                        print(f"filic: episode dropped: {dropped}", flush=True)
                 record["attempts"].append({"attempt": len(record["attempts"]), "saved": keep, "frames": length,
                                            "ended": end,
                                            "episode": writer.num_episodes - 1 if keep else None,
