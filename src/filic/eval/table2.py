@@ -91,7 +91,7 @@ PROTOCOLS: dict[str, tuple[str, tuple[str, ...]]] = {
                     ("--expert-search", "spiral", "--decouple-compliance", "--block-height-mm", "5", "--set",
                      "episode_time=true")),
     "payload": ("block-clock with a 0-1000 g tool payload the twin does not know, the load tare, the load fed "
-                "forward and DART as a 0.5 s first-order process (89.0 / 94.0 / 97.4 %, ten trainings on three "
+                "forward and DART as a 0.5 s first-order process (88.5 / 93.8 / 97.3 %, eleven trainings on four "
                 "recordings)",
                 ("--expert-search", "spiral", "--decouple-compliance", "--block-height-mm", "5", "--payload-g", "1000",
                  "--tare-load", "--load-feedforward", "--command-noise-tau-s", "0.5", "--set", "episode_time=true")),
