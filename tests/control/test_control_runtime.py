@@ -252,3 +252,41 @@ def test_a_driver_error_disables_the_motors(airbot):
         for _ in range(10):
             loop.step_outer()
     assert robot.disabled and not loop.started
+
+
+def test_a_tare_asked_for_mid_run_zeroes_a_steady_push_and_a_refused_one_keeps_the_last() -> None:
+    """``request_tare``: the estimator tares again on the next host ticks' readings (between two episodes of a
+    session); a tare that finds an impossible load keeps the previous one and says why."""
+    import mujoco
+
+    from filic.robots.config import TOOL_BODY
+
+    config = RobotConfig.load("airbot_play")
+    plant = Plant(config, profile="default")
+    loop = ControlLoop(config, plant, LoopConfig(tare_load_body=TOOL_BODY))
+    obs = loop.start()
+    hold = obs.ee_pos.copy()
+    tool = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_BODY, TOOL_BODY)
+    plant.data.xfrc_applied[tool, :3] = [0.0, 0.0, -10.0]  # a steady 10 N down at the tool's centre of mass
+    for _ in range(25):
+        loop.step_outer(hold)
+    assert loop.wrench[2] > 8.0  # read as a press (robot on environment)
+    loop.request_tare()
+    assert loop.tare_pending
+    for _ in range(4):  # 25 host ticks of readings
+        loop.step_outer(hold)
+    assert not loop.tare_pending and loop.retares == 1 and loop.tare_error is None
+    assert abs(loop.estimator.load_kg - 10.0 / 9.81) < 0.15  # the push taken for a load of about 1 kg
+    loop.step_outer(hold)
+    assert abs(loop.wrench[2]) < 1.0
+    bias, load = loop.estimator.bias.copy(), loop.estimator.load_kg
+    plant.data.xfrc_applied[tool, :3] = [0.0, 0.0, -100.0]  # 10 kg: more than a tare may take
+    for _ in range(25):
+        loop.step_outer(hold)
+    loop.request_tare()
+    for _ in range(4):
+        loop.step_outer(hold)
+    assert loop.retares == 1 and loop.tare_error is not None and "kg" in loop.tare_error
+    assert loop.estimator.load_kg == load and np.array_equal(loop.estimator.bias, bias)
+    with pytest.raises(FilicError, match="at least one reading"):
+        loop.request_tare(0)

@@ -41,28 +41,30 @@ def _lengths(root: Path) -> list[int]:
 
 def test_a_session_saves_discards_and_resumes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     root = tmp_path / "ds"
-    # record 18 ticks and save; record and discard; record 20 ticks and save: two episodes, the session's target
+    # record 18 ticks and save; record and discard; record 20 ticks and save: two episodes, the session's target.
+    # Each begins with the estimator's tare, the arm held still: one tick of settling, three of taring (25 host ticks)
     _device(monkeypatch, {2: ["record"], 20: ["record"], 25: ["record"], 35: ["discard"], 40: ["record"],
                           60: ["record"]})
     assert _collect(root, "--episodes", "2") == 0
     assert check_dataset(root) == []
-    assert _lengths(root) == [18, 20]
+    assert _lengths(root) == [14, 16]
     record = json.loads((root / "meta" / "filic_collection.json").read_text())
-    assert [(a["saved"], a["ended"]) for a in record["attempts"]] == [(True, "saved"), (False, "discarded"),
-                                                                      (True, "saved")]
+    assert [(a["saved"], a["ended"], a["tared"]) for a in record["attempts"]] == [
+        (True, "saved", True), (False, "discarded", True), (True, "saved", True)]
     assert record["source"] == "hardware_sim" and record["estimator"] == "inverse_dynamics"
     assert record["robot"] == json.loads((root / "meta" / "info.json").read_text())["robot_type"] == "airbot_play"
     assert record["episodes"] == 2 and record["image_hw"] == [32, 48]
     (session,) = record["sessions"]
     assert session["saved"] == 2 and session["ticks"] == 61 and session["lost_replies"] == [0] * 6
+    assert session["tares"] == 3  # one per episode begun, the discarded one too
     data = pq.read_table(root / "data" / "chunk-000" / "file-000.parquet").to_pydict()
     action = np.array(data["action"])
-    assert np.all(np.diff(action[:18, 2]) < 0)  # the target goes down with the device, 0.36 mm a tick
-    assert np.allclose(np.diff(action[:18, 2]), -0.3 * 0.03 / 25, atol=1e-5)
+    assert np.all(np.diff(action[:14, 2]) < 0)  # the target goes down with the device, 0.36 mm a tick
+    assert np.allclose(np.diff(action[:14, 2]), -0.3 * 0.03 / 25, atol=1e-5)
     # a second session resumes the dataset; the loop it was recorded with may not change
     _device(monkeypatch, {1: ["record"], 11: ["record"]})
-    assert _collect(root, "--episodes", "1") == 0
-    assert _lengths(root) == [18, 20, 10] and check_dataset(root) == []
+    assert _collect(root, "--episodes", "1", "--no-tare-each-episode") == 0  # recorded from the press on
+    assert _lengths(root) == [14, 16, 10] and check_dataset(root) == []
     _device(monkeypatch, {})
     assert _collect(root, "--episodes", "1", "--estimator", "momentum_observer") == 2
 

@@ -96,6 +96,18 @@ class LoopThread:
         with self.lock:
             self.loop.ik.hold_rotation(rot)
 
+    def request_tare(self, ticks: int | None = None) -> None:
+        """Tare the estimator again on the next host ticks' readings (``ControlLoop.request_tare``)."""
+        self._check()
+        with self.lock:
+            self.loop.request_tare(ticks)
+
+    @property
+    def tare_pending(self) -> bool:
+        """A requested tare not finished yet."""
+        with self.lock:
+            return self.loop.tare_pending
+
     def clear_hold(self) -> None:
         """Release a latched hold (a force stop): ``ControlLoop.clear_hold`` between two ticks."""
         self._check()

@@ -26,7 +26,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal, Protocol, runtime_checkable
 
@@ -280,6 +280,11 @@ class ControlLoop:
         # called after each host tick's work, before the clock advances: ``fn(loop)`` sees that tick's screened
         # reading (``loop.state``), estimate and command (analysis, logging; keep it fast on hardware)
         self.tick_listeners: list[Callable[[ControlLoop], None]] = []
+        # a tare asked for mid-run (``request_tare``): readings still wanted, those taken, tares done, the last refusal
+        self._tare_wanted = 0
+        self._tare_readings: list[JointState] = []
+        self.retares = 0
+        self.tare_error: str | None = None
 
     # -- time ------------------------------------------------------------------------------------------
     @property
@@ -387,6 +392,36 @@ class ControlLoop:
             self.stop()
         elif getattr(self.robot, "enabled", False):
             self.robot.disable()
+
+    def request_tare(self, ticks: int | None = None) -> None:
+        """Tare the estimator again on the next ``ticks`` usable readings (default ``tare_ticks``), as ``start``
+        does: nothing may touch the tool and the arm should hold still meanwhile (between two episodes of a
+        session). ``tare_pending`` stays True until it is done; a tare the estimator refuses (it found an
+        impossible load: something touched the tool) keeps the previous one and says why in ``tare_error``."""
+        n = self.cfg.tare_ticks if ticks is None else int(ticks)
+        if n < 1:
+            raise FilicError(f"a tare needs at least one reading, got {n}")
+        self._tare_readings = []
+        self._tare_wanted = n
+        self.tare_error = None
+
+    @property
+    def tare_pending(self) -> bool:
+        """A ``request_tare`` not finished yet."""
+        return self._tare_wanted > 0
+
+    def _collect_tare(self, state: JointState, t: float) -> None:
+        self._tare_readings.append(replace(state, t=t))  # on the loop's clock, as the estimator's updates are
+        if len(self._tare_readings) < self._tare_wanted:
+            return
+        readings, self._tare_readings, self._tare_wanted = self._tare_readings, [], 0
+        snapshot = (self.estimator.bias.copy(), self.estimator.load_kg, self.estimator.load_torque_nm.copy())
+        try:
+            self.estimator.tare(readings)
+            self.retares += 1
+        except FilicError as exc:
+            self.estimator.bias, self.estimator.load_kg, self.estimator.load_torque_nm = snapshot
+            self.tare_error = str(exc)
 
     def clear_hold(self) -> None:
         """Operator reset after a force stop: release the latch and track again from the present pose."""
@@ -498,6 +533,8 @@ class ControlLoop:
             self.hold_reason = None  # readings are good again: track from the held set-point
         state = check.state
         self.state = state
+        if self._tare_wanted:
+            self._collect_tare(state, t)
         q, v = state.q, state.v
         try:
             wrench = self.estimator.update_arrays(q, v, state.tau, t)

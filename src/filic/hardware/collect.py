@@ -18,7 +18,8 @@ lost: every saved episode is complete on disk, an interrupted session (Ctrl-C, a
 
 The inner loop is the paper's unless the loop flags say otherwise (``filic collect``'s: estimator, friction
 feed-forward, compliance decoupling, load tare and feed-forward); the friction feed-forward needs the arm's
-``--calibration`` (``filic hardware calibrate``). The estimator tares once, as the session starts. The record
+``--calibration`` (``filic hardware calibrate``). Each episode starts as in ``filic collect``: the arm holds still
+while the estimator tares again, then recording begins (``--no-tare-each-episode``: at once). The record
 (``meta/filic_collection.json``) keeps the loop, so that training and ``hardware run`` use it.
 
 ``--sim`` records on the simulated peg-in-hole behind a virtual CAN bus, cameras rendered from the plant; the
@@ -83,6 +84,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--start-tcp", default=None, metavar="X,Y,Z",
                         help="the pose (m, base frame) to move to when the session starts (default the task's)")
     parser.add_argument("--start-speed-mm-s", type=float, default=30.0, help="how fast (mm/s, default 30)")
+    parser.add_argument("--no-tare-each-episode", action="store_true",
+                        help="record at once when record is pressed; by default the arm first holds still while the "
+                             "estimator tares (the load tare's 1 s hold, or a few ticks), as every episode of filic "
+                             "collect starts")
     parser.add_argument("--seed", type=int, default=0, help="--sim only: the task's draws (hole, block, payload)")
     add_loop_flags(parser)
     return parser
@@ -226,7 +231,11 @@ def collect(args: argparse.Namespace, loop: Any) -> dict[str, Any]:
         holds: list[tuple[float, str]] = []
         bar = progress_bar(args.episodes, "episodes")
         stack.callback(bar.close)
-        recording, inserted = False, False
+        # idle -> (settle -> tare ->) record -> idle: before each episode the arm holds still and the estimator tares,
+        # as every episode of filic collect starts
+        phase, inserted, settle_left, tared = "idle", False, 0, False
+        hold_at: Any = None
+        settle_outer = max(1, -(-thread.loop.cfg.settle() // thread.loop.ticks_per_outer))
         deadline = time.perf_counter()
         print("filic: press record to start an episode, record again to save it, discard to drop it, quit to end",
               flush=True)
@@ -237,17 +246,35 @@ def collect(args: argparse.Namespace, loop: Any) -> dict[str, Any]:
             t_tick = time.perf_counter()
             obs = thread.observe()
             target = teleop.next_target(obs)
-            thread.submit(target)  # the operator drives whatever the cameras do (they see the arm themselves)
+            # the operator drives whatever the cameras do (they see the arm themselves); still while it tares
+            thread.submit(hold_at if phase in ("settle", "tare") else target)
+            recording = phase == "record"
             end = ""
             for event in teleop.pop_events():
-                if event == "start" and not recording:
-                    recording, inserted = True, False
+                if event == "start" and phase == "idle":
+                    inserted, tared = False, False
+                    if args.no_tare_each_episode:
+                        phase, recording = "record", True  # this tick is the episode's first
+                    else:
+                        phase, settle_left, hold_at = "settle", settle_outer, target
+                elif event in ("stop", "discard", "quit") and phase in ("settle", "tare"):
+                    phase = "idle"  # given up before anything was recorded
                 elif event == "stop" and recording:
                     end = "saved"
                 elif event in ("discard", "quit") and recording:
                     end = "discarded"
                 if event == "quit":
                     end = end or "quit"
+            if phase == "settle":
+                settle_left -= 1
+                if settle_left <= 0:
+                    thread.request_tare()
+                    phase = "tare"
+            elif phase == "tare" and not thread.tare_pending:
+                phase, tared = "record", thread.loop.tare_error is None
+                if not tared:
+                    print(f"filic: the tare was refused, the previous one stays ({thread.loop.tare_error})", flush=True)
+                teleop.reset()  # the target starts again from the measured TCP: no jump for a stick moved meanwhile
             if recording and not end:  # the frames only while recording: rendering a sim scene takes most of a tick
                 frames: dict[str, np.ndarray] = {}
                 truth = np.zeros(6)
@@ -280,16 +307,16 @@ def collect(args: argparse.Namespace, loop: Any) -> dict[str, Any]:
                 else:
                     writer.discard_episode()
                 record["attempts"].append({"attempt": len(record["attempts"]), "saved": keep, "frames": length,
-                                           "ended": end,
+                                           "ended": end, "tared": tared,
                                            "episode": writer.num_episodes - 1 if keep else None,
                                            **({"inserted": bool(inserted)} if scene is not None else {})})
                 record.update(episodes=writer.num_episodes, seconds=seconds_before + time.perf_counter() - t_session)
                 write_json(collection_path(root), record)
-                recording = False
+                phase = "idle"
                 teleop.recording = False  # an episode ended here (time, camera): the next press starts one
             if end == "quit" or teleop.quit_requested:
                 break
-            state = "recording" if recording else "idle"
+            state = {"idle": "idle", "settle": "hold still", "tare": "taring", "record": "recording"}[phase]
             bar.set_postfix_str(f"{state} {writer.buffered_frames / fps:.1f} s, {track_hold(holds, obs)}",
                                 refresh=False)
             work_ms.append((time.perf_counter() - t_tick) * 1e3)
@@ -303,7 +330,7 @@ def collect(args: argparse.Namespace, loop: Any) -> dict[str, Any]:
         thread.close()
         if thread.error is not None:
             raise FilicError(f"the control loop stopped: {thread.error}")
-        session = {"saved": saved_now, "ticks": len(work_ms), "late_ticks": late,
+        session = {"saved": saved_now, "ticks": len(work_ms), "late_ticks": late, "tares": thread.loop.retares,
                    "tick_work_ms_median": float(np.median(work_ms)) if work_ms else None,
                    "tick_work_ms_p95": float(np.percentile(work_ms, 95)) if work_ms else None,
                    **loop_figures(thread.loop, robot, holds, time.perf_counter() - t_loop)}
