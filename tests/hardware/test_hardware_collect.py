@@ -99,6 +99,7 @@ def test_a_teleoperated_recording_trains(tmp_path: Path, monkeypatch: pytest.Mon
     (["--sim", "--block-height-mm", "3"], "draws the simulated task"),
     (["--sim", "--image-size", "33x48"], "must be even"),
     (["--sim", "--episodes", "0"], "--episodes must be 1..10000"),
+    (["--sim", "--max-seconds", "0"], "--max-seconds must be in (0, 3600]"),
     (["--seed", "2", "--camera", "eye_arm=a", "--camera", "eye_side=b"], "add --sim"),
 ])
 def test_bad_input_is_a_one_line_error(argv: list[str], message: str, tmp_path: Path,

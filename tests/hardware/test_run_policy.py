@@ -238,7 +238,7 @@ def test_slerp_turns_the_shorter_way_at_a_constant_rate() -> None:
 
 def test_the_start_move_brings_the_tool_to_the_demonstrations_pose(arm_over_can) -> None:  # type: ignore[no-untyped-def]
     from filic.control.ik import quat_to_mat, rotation_angle
-    from filic.hardware.run_policy import _move_to
+    from filic.hardware.run_policy import move_to
     from filic.sim.env import start_joints
 
     config, robot, _ = arm_over_can
@@ -248,7 +248,7 @@ def test_the_start_move_brings_the_tool_to_the_demonstrations_pose(arm_over_can)
         first = thread.start()
         turn = rotation_angle(quat_to_mat(first.ee_quat), goal_rot)
         assert np.linalg.norm(first.ee_pos - goal) > 0.03 or turn > 0.2  # a real move, not a hold
-        _move_to(thread, goal, goal_rot, speed_m_s=0.1, period=0.04)
+        move_to(thread, goal, goal_rot, speed_m_s=0.1, period=0.04)
         obs = thread.observe()
         assert np.linalg.norm(obs.ee_pos - goal) < 0.005
         assert rotation_angle(quat_to_mat(obs.ee_quat), goal_rot) < 0.05

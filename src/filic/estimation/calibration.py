@@ -11,7 +11,7 @@ offsets (link-mass errors, friction) cancel in the difference; the tare handles 
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,6 +24,7 @@ from filic.estimation.hold import HOST_RATE_HZ, JointHold
 from filic.estimation.twin import DigitalTwin
 from filic.outputs import write_json
 from filic.robots.config import RobotConfig
+from filic.robots.interface import JointState
 from filic.sim.plant import GRAVITY, Payload, Plant
 
 
@@ -108,17 +109,31 @@ def identify_friction(robot: RobotConfig, profile: str, seconds: float = 8.0, to
     observer = MomentumObserver(DigitalTwin(robot))
     if torque_scale is not None:
         observer.torque_scale = np.asarray(torque_scale, dtype=float)
-    excitation = FrictionExcitation(robot, twin)
+    def step(q: np.ndarray, v: np.ndarray) -> JointState:
+        hold.tick(q_target=q, v_target=v)
+        return plant.read()
+
+    v, residual = free_motion_residuals(step, FrictionExcitation(robot, twin), observer, seconds)
+    return FrictionModel.identify(v, residual)
+
+
+def free_motion_residuals(step: Callable[[np.ndarray, np.ndarray], JointState], excitation: FrictionExcitation,
+                          observer: MomentumObserver, seconds: float,
+                          on_tick: Callable[[], None] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Run ``excitation`` for ``seconds`` at the host rate, ``step(q_target, v_target)`` returning each period's
+    reading, and feed the observer: (v rad/s, residual Nm) arrays (N, n) after the warm-up, for
+    ``FrictionModel.identify``. Shared by the plant-side and the bus-side calibration."""
     vs, residuals = [], []
     for tick in range(round(seconds * HOST_RATE_HZ)):
         t = tick / HOST_RATE_HZ
-        hold.tick(*excitation.target(t))
-        state = plant.read()
+        state = step(*excitation.target(t))
         observer.update(state)
         if t > excitation.warmup_s:
             vs.append(state.v)
             residuals.append(observer.residual.copy())
-    return FrictionModel.identify(np.array(vs), np.array(residuals))
+        if on_tick is not None:
+            on_tick()
+    return np.array(vs), np.array(residuals)
 
 
 class FrictionExcitation:

@@ -82,12 +82,17 @@ def add_arm_arguments(parser: argparse.ArgumentParser, force_limit: bool = True)
                         help="--sim only: how the plant differs from the twin (filic.sim.profiles; default default)")
 
 
+def check_seconds(value: float, flag: str = "--seconds") -> None:
+    """One-line error unless ``value`` (s) is in (0, 3600], naming ``flag``."""
+    if not (np.isfinite(value) and 0.0 < value <= 3600.0):
+        raise FilicError(f"{flag} must be in (0, 3600], got {value:g}")
+
+
 def check_arm_arguments(args: argparse.Namespace) -> None:
-    """One-line errors for ``add_arm_arguments``'s values and ``--seconds``."""
-    if not (np.isfinite(args.seconds) and 0.0 < args.seconds <= 3600.0):
-        raise FilicError(f"--seconds must be in (0, 3600], got {args.seconds:g}")
-    if not (np.isfinite(args.force_limit_n) and args.force_limit_n > 0):
-        raise FilicError(f"--force-limit-n must be positive, got {args.force_limit_n:g}")
+    """One-line errors for ``add_arm_arguments``'s values (the force limit where the parser has it)."""
+    force_limit = getattr(args, "force_limit_n", None)
+    if force_limit is not None and not (np.isfinite(force_limit) and force_limit > 0):
+        raise FilicError(f"--force-limit-n must be positive, got {force_limit:g}")
     if args.reply_timeout_ms is not None and not (np.isfinite(args.reply_timeout_ms) and args.reply_timeout_ms > 0):
         raise FilicError(f"--reply-timeout-ms must be positive, got {args.reply_timeout_ms:g}")
     if not args.sim and args.profile != "default":
@@ -119,6 +124,7 @@ def sim_channel() -> str:
 def _check(args: argparse.Namespace) -> None:
     from filic.estimation.estimators import METHODS
 
+    check_seconds(args.seconds)
     check_arm_arguments(args)
     if args.estimator not in METHODS:
         raise FilicError(f"unknown --estimator {args.estimator!r} (known: {', '.join(METHODS)})")

@@ -43,11 +43,12 @@ from typing import Any
 import numpy as np
 
 from filic.errors import FilicError
+from filic.estimation.hold import HOST_RATE_HZ
 from filic.outputs import prepare_out, progress_bar, summary, write_metrics
 
 SPEED_MARGIN = 1.5  # a joint faster than this times the fastest planned motion stops the run
 RANGE_MARGIN_RAD = 0.02  # a reading this far outside a joint's range stops the run
-HOST_HZ = 250
+HOST_HZ = HOST_RATE_HZ  # the hold's ticks, as the plant-side calibration's
 
 
 class ArmHold:
@@ -169,6 +170,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _check(args: argparse.Namespace) -> None:
+    from filic.hardware.bringup import check_arm_arguments
+
     for name, lo, hi in (("mass_kg", 0.05, 10.0), ("settle_s", 0.0, 30.0), ("average_s", 0.02, 30.0),
                          ("friction_s", 2.0, 120.0), ("speed_rad_s", 0.02, 1.0)):
         value = getattr(args, name)
@@ -176,10 +179,7 @@ def _check(args: argparse.Namespace) -> None:
             raise FilicError(f"--{name.replace('_', '-')} must be in {lo:g}..{hi:g}, got {value:g}")
     if not 1 <= args.poses <= 20:
         raise FilicError(f"--poses must be 1..20, got {args.poses}")
-    if args.reply_timeout_ms is not None and not (np.isfinite(args.reply_timeout_ms) and args.reply_timeout_ms > 0):
-        raise FilicError(f"--reply-timeout-ms must be positive, got {args.reply_timeout_ms:g}")
-    if not args.sim and args.profile != "default":
-        raise FilicError("--profile is for the simulated arm: add --sim")
+    check_arm_arguments(args)
 
 
 def _ask(prompt: str) -> Callable[[], bool]:
@@ -204,6 +204,7 @@ def calibrate(args: argparse.Namespace, out: Path) -> dict[str, Any]:
         FrictionExcitation,
         expected_load_delta,
         fit_torque_scale,
+        free_motion_residuals,
     )
     from filic.estimation.estimators import MomentumObserver
     from filic.estimation.experiments import static_poses
@@ -272,16 +273,8 @@ def calibrate(args: argparse.Namespace, out: Path) -> dict[str, Any]:
         hold.ramp_to(excitation.home, args.speed_rad_s)
         observer = MomentumObserver(DigitalTwin(config))
         observer.torque_scale = scale.copy()
-        vs, residuals = [], []
-        for tick in range(round(args.friction_s * HOST_HZ)):
-            t = tick / HOST_HZ
-            state = hold.tick(*excitation.target(t))
-            observer.update(state)
-            if t > excitation.warmup_s:
-                vs.append(state.v)
-                residuals.append(observer.residual.copy())
-            bar.update()
-        friction = FrictionModel.identify(np.array(vs), np.array(residuals))
+        v, residual = free_motion_residuals(hold.tick, excitation, observer, args.friction_s, on_tick=bar.update)
+        friction = FrictionModel.identify(v, residual)
         hold.ramp_to(excitation.home, args.speed_rad_s)
         hold.ramp_to(q_rest, args.speed_rad_s)
         bar.close()
@@ -293,7 +286,7 @@ def calibrate(args: argparse.Namespace, out: Path) -> dict[str, Any]:
                        wall_s=time.perf_counter() - wall_t0)
         if bank is not None:
             metrics["truth"] = _truth(config, args.profile)
-        _plot(out / "calibration.png", np.array(vs), np.array(residuals), friction, metrics.get("truth"))
+        _plot(out / "calibration.png", v, residual, friction, metrics.get("truth"))
     return metrics
 
 

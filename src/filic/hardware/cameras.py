@@ -31,6 +31,18 @@ class StaleFrame(FilicError):
     """A camera's newest frame is older than allowed (or none has come)."""
 
 
+def add_camera_arguments(parser: Any, camera_help: str, stale_help: str) -> None:
+    """``--camera``, ``--camera-size``, ``--camera-fps`` and ``--max-frame-age-ms`` (``hardware run`` and
+    ``hardware collect``); ``camera_help`` and ``stale_help`` say what the command does with a camera and with a
+    stale frame."""
+    parser.add_argument("--camera", action="append", default=[], metavar="NAME=SOURCE", help=camera_help)
+    parser.add_argument("--camera-size", default="640x480",
+                        help="the V4L2 capture size WxH (default 640x480; frames are resized to the input size)")
+    parser.add_argument("--camera-fps", type=float, default=30.0, help="the V4L2 frame rate (default 30)")
+    parser.add_argument("--max-frame-age-ms", type=float, default=200.0,
+                        help=f"a frame older than this is stale: {stale_help} (ms, default 200)")
+
+
 def parse_camera(spec: str) -> tuple[str, str]:
     """``NAME=SOURCE`` -> (name, source), FilicError when malformed."""
     name, sep, source = spec.partition("=")

@@ -54,19 +54,15 @@ def _make_device(name: str) -> Any:
 def build_parser() -> argparse.ArgumentParser:
     from filic.data.protocol import add_loop_flags
     from filic.hardware.bringup import add_arm_arguments
+    from filic.hardware.cameras import add_camera_arguments
 
     parser = argparse.ArgumentParser(prog="filic hardware collect", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", required=True, help="the dataset folder (created, or resumed when it exists)")
     add_arm_arguments(parser)
-    parser.add_argument("--camera", action="append", default=[], metavar="NAME=SOURCE",
-                        help="a camera to record, eye_arm and eye_side: a V4L2 device (/dev/videoN) or a video file "
-                             "(required on hardware; with --sim they replace the rendered frames)")
-    parser.add_argument("--camera-size", default="640x480",
-                        help="the V4L2 capture size WxH (default 640x480); frames are resized to --image-size")
-    parser.add_argument("--camera-fps", type=float, default=30.0, help="the V4L2 frame rate (default 30)")
-    parser.add_argument("--max-frame-age-ms", type=float, default=200.0,
-                        help="a frame older than this is stale (ms, default 200)")
+    add_camera_arguments(parser, "a camera to record, eye_arm and eye_side: a V4L2 device (/dev/videoN) or a video "
+                         "file (required on hardware; with --sim they replace the rendered frames)",
+                         "the episode being recorded is dropped")
     parser.add_argument("--device", default="gamepad", choices=DEVICES,
                         help="the teleoperation device (default gamepad, with rumble where it has it)")
     parser.add_argument("--episodes", type=int, default=10, help="episodes to save in this session (default 10)")
@@ -96,12 +92,12 @@ def build_parser() -> argparse.ArgumentParser:
 def _check(args: argparse.Namespace) -> Any:
     """One-line errors for the arguments; returns the loop protocol."""
     from filic.data.protocol import LoopProtocol, loop_flags
-    from filic.hardware.bringup import check_arm_arguments
+    from filic.hardware.bringup import check_arm_arguments, check_seconds
     from filic.hardware.cameras import parse_camera
-    from filic.hardware.run_policy import _parse_tcp
+    from filic.hardware.run_policy import parse_tcp
     from filic.settings import parse_size
 
-    args.seconds = args.max_seconds
+    check_seconds(args.max_seconds, "--max-seconds")
     check_arm_arguments(args)
     if not 1 <= args.episodes <= 10_000:
         raise FilicError(f"--episodes must be 1..10000, got {args.episodes}")
@@ -110,8 +106,6 @@ def _check(args: argparse.Namespace) -> Any:
     if not args.sim and not args.camera:
         raise FilicError("recording on hardware needs the cameras: --camera eye_arm=/dev/videoN --camera "
                          "eye_side=/dev/videoM")
-    for spec in args.camera:
-        parse_camera(spec)
     names = sorted(parse_camera(c)[0] for c in args.camera)
     if args.camera and names != ["eye_arm", "eye_side"]:
         raise FilicError(f"the dataset records the cameras eye_arm and eye_side; --camera gave {', '.join(names)}")
@@ -122,7 +116,7 @@ def _check(args: argparse.Namespace) -> Any:
             raise FilicError(f"--{name.replace('_', '-')} must be in {lo:g}..{hi:g}, got {value:g}")
     args.camera_size = parse_size(args.camera_size, "--camera-size", layout="WxH")
     args.image_hw = parse_size(args.image_size, "--image-size", even=True)
-    args.start_tcp = None if args.start_tcp is None else _parse_tcp(args.start_tcp)
+    args.start_tcp = None if args.start_tcp is None else parse_tcp(args.start_tcp)
     loop = LoopProtocol(**loop_flags(args))
     task_only = loop.scripted_only_flags()
     if task_only:
@@ -173,8 +167,8 @@ def collect(args: argparse.Namespace, loop: Any) -> dict[str, Any]:
     from filic.data.collection import collection_path
     from filic.estimation.calibration import EstimatorCalibration
     from filic.hardware.bringup import loop_figures, open_arm, track_hold
-    from filic.hardware.cameras import CameraSet, StaleFrame
-    from filic.hardware.run_policy import _move_to
+    from filic.hardware.cameras import CameraSet, StaleFrame, parse_camera
+    from filic.hardware.run_policy import move_to
     from filic.hardware.sim_scene import SimScene
     from filic.outputs import write_json
     from filic.robots.config import RobotConfig
@@ -191,7 +185,7 @@ def collect(args: argparse.Namespace, loop: Any) -> dict[str, Any]:
     device = _make_device(args.device)  # FilicError without a display / joystick: before anything is written
     root.mkdir(parents=True, exist_ok=True)
     writer, record = _open_recording(root, args, loop, SOURCE_SIM if args.sim else SOURCE_HARDWARE, config.name)
-    record["cameras"] = dict(_camera_sources(args)) or "rendered"
+    record["cameras"] = dict(parse_camera(c) for c in args.camera) or "rendered"
     haptic: Any = FakeHapticDevice()
     if args.device == "gamepad":
         try:
@@ -218,16 +212,17 @@ def collect(args: argparse.Namespace, loop: Any) -> dict[str, Any]:
                                    **loop.env_settings())
             scene = SimScene(env_config, args.seed, stack)
         robot = open_arm(config, args, stack, scene.bank if scene is not None else None)
-        base = loop_config_of(EnvConfig(**loop.env_settings(), render=False), calibration)
         if scene is not None and calibration is None:
             base = scene.loop_config  # the plant's own calibration, as filic collect records with
+        else:
+            base = loop_config_of(EnvConfig(**loop.env_settings(), render=False), calibration)
         cfg = dataclasses.replace(base, clock="wall", ground_truth=False,
                                   safety=SafetyConfig(force_limit_n=args.force_limit_n))
         thread = stack.enter_context(LoopThread(ControlLoop(config, robot, cfg)))
         start = args.start_tcp if args.start_tcp is not None else np.array(PegInHoleConfig().start_tcp_m)
         _, start_rot = thread.loop.ik.forward(start_joints(config, start))
         thread.start()
-        record["start_move_s"] = _move_to(thread, start, start_rot, args.start_speed_mm_s / 1e3, period)
+        record["start_move_s"] = move_to(thread, start, start_rot, args.start_speed_mm_s / 1e3, period)
         holds: list[tuple[float, str]] = []
         bar = progress_bar(args.episodes, "episodes")
         stack.callback(bar.close)
@@ -339,12 +334,6 @@ def collect(args: argparse.Namespace, loop: Any) -> dict[str, Any]:
     write_json(collection_path(root), record)
     record["saved_this_session"] = saved_now
     return record
-
-
-def _camera_sources(args: argparse.Namespace) -> list[tuple[str, str]]:
-    from filic.hardware.cameras import parse_camera
-
-    return [parse_camera(c) for c in args.camera]
 
 
 def main(argv: list[str]) -> int:

@@ -57,12 +57,13 @@ from filic.eval.rollout import (
 from filic.hardware.bringup import (
     add_arm_arguments,
     check_arm_arguments,
+    check_seconds,
     loop_figures,
     open_arm,
     track_hold,
     write_trace,
 )
-from filic.hardware.cameras import parse_camera
+from filic.hardware.cameras import add_camera_arguments, parse_camera
 from filic.hardware.sim_scene import SimScene
 from filic.outputs import prepare_out, progress_bar, summary, write_metrics
 from filic.settings import parse_size
@@ -79,14 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--checkpoint", required=True, help="the policy: a run folder or a checkpoint step folder")
     parser.add_argument("--out", required=True, help="output folder")
     add_arm_arguments(parser)
-    parser.add_argument("--camera", action="append", default=[], metavar="NAME=SOURCE",
-                        help="a camera the policy reads: its name (eye_arm, eye_side) and a V4L2 device "
-                             "(/dev/video0) or a video file; once per camera (with --sim: instead of rendering)")
-    parser.add_argument("--camera-size", default="640x480",
-                        help="the V4L2 capture size WxH (default 640x480; the policy resizes)")
-    parser.add_argument("--camera-fps", type=float, default=30.0, help="the V4L2 frame rate (default 30)")
-    parser.add_argument("--max-frame-age-ms", type=float, default=200.0,
-                        help="a frame older than this is stale: the tick submits nothing (ms, default 200)")
+    add_camera_arguments(parser, "a camera the policy reads: its name (eye_arm, eye_side) and a V4L2 device "
+                         "(/dev/video0) or a video file; once per camera (with --sim: instead of rendering)",
+                         "the tick submits nothing")
     parser.add_argument("--seconds", type=float, default=None,
                         help="how long the policy runs (s of wall time; default the task's 12 s episode)")
     parser.add_argument("--calibration", default=None, metavar="FILE",
@@ -111,7 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _parse_tcp(text: str) -> np.ndarray:
+def parse_tcp(text: str) -> np.ndarray:
     try:
         tcp = np.array([float(x) for x in text.split(",")])
     except ValueError:
@@ -124,6 +120,7 @@ def _parse_tcp(text: str) -> np.ndarray:
 def _check(args: argparse.Namespace) -> None:
     if args.seconds is None:
         args.seconds = 12.0
+    check_seconds(args.seconds)
     check_arm_arguments(args)
     if not args.sim and args.seed != 0:
         raise FilicError("--seed is for the simulated arm: add --sim")
@@ -142,7 +139,7 @@ def _check(args: argparse.Namespace) -> None:
         parse_camera(spec)
     args.device = check_device(args.device)
     args.camera_size = parse_size(args.camera_size, "--camera-size", layout="WxH")
-    args.start_tcp = None if args.start_tcp is None else _parse_tcp(args.start_tcp)
+    args.start_tcp = None if args.start_tcp is None else parse_tcp(args.start_tcp)
 
 
 def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
@@ -212,7 +209,7 @@ def run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
             # the demonstrations' tool pose (the loop's IK is free until its thread starts)
             _, start_rot = thread.loop.ik.forward(start_joints(config, start))
             thread.start()
-            metrics["start_move_s"] = _move_to(thread, start, start_rot, args.start_speed_mm_s / 1e3, period)
+            metrics["start_move_s"] = move_to(thread, start, start_rot, args.start_speed_mm_s / 1e3, period)
             policy.reset(seed=args.seed)
             bar = progress_bar(steps, "policy")
             stack.callback(bar.close)
@@ -290,7 +287,7 @@ def _hardware_loop_config(policy: Any, calibration: Any = None) -> Any:
     return loop_config_of(recorded, calibration)
 
 
-def _move_to(thread: Any, goal: np.ndarray, goal_rot: np.ndarray, speed_m_s: float, period: float) -> float:
+def move_to(thread: Any, goal: np.ndarray, goal_rot: np.ndarray, speed_m_s: float, period: float) -> float:
     """Ramp the target from the present TCP pose to ``goal`` (m, world) at ``speed_m_s`` and the held tool
     orientation to ``goal_rot`` (world from TCP) at START_RATE_RAD_S, then hold there 0.5 s; seconds taken."""
     from filic.control.ik import mat_to_quat, quat_to_mat, rotation_angle, slerp
