@@ -104,12 +104,20 @@ def test_offline_matches_online(robot):
     q = robot.home_q_rad + 0.3 * np.sin(2 * np.pi * 0.7 * t)[:, None] * rng.uniform(0.5, 1, 6)
     v = np.gradient(q, t, axis=0)
     tau = rng.normal(0.0, 1.0, q.shape) + np.array([twin.gravity(x) for x in q])
-    offline = OfflineEstimator(robot)
+    steps = rng.normal(0.0, 0.5, q.shape)  # the torque steps of the commands sent after each reading
+    scale = rng.uniform(0.9, 1.1, 6)
+    offline = OfflineEstimator(robot, torque_scale=scale)
     for method in ("inverse_dynamics", "momentum_observer"):
         est = make_estimator(method, DigitalTwin(robot))
-        online = np.array([est.update_arrays(q[i], v[i], tau[i], t[i]) for i in range(len(t))])
-        batch = offline.relabel(q, v, tau, t, method=method)
-        np.testing.assert_allclose(batch, online, atol=1e-6)
+        est.torque_scale = scale
+        online = []
+        for i in range(len(t)):
+            online.append(est.update_arrays(q[i], v[i], tau[i], t[i]).copy())
+            est.command_step(steps[i])
+        batch = offline.relabel(q, v, tau, t, method=method, torque_step=steps)
+        np.testing.assert_allclose(batch, np.array(online), atol=1e-6)
+    without = offline.relabel(q, v, tau, t, method="momentum_observer")
+    assert np.abs(without - batch).max() > 0.1  # the steps change the observer's estimate
 
 
 def test_non_finite_and_wrong_shapes_raise(robot):
@@ -247,3 +255,43 @@ def test_load_tare_identifies_a_tool_load_and_follows_it_through_the_pose(robot)
              for s in readings(q0)]
     with pytest.raises(FilicError, match="something touching it"):
         load.tare(heavy)
+
+
+def test_the_observer_follows_the_sawtooth_of_a_held_set_point(robot):
+    """An exact twin (``ideal``) in free motion: the residual is ~0. The set-point is held between commands, so the
+    motors' torque steps at each command and falls back as the joint follows; an observer that integrates the
+    torque from the reading before the step read ``-kp T / 2 v`` (~0.2 v Nm on the upper arm, kp 100, T 4 ms)."""
+    from filic.estimation.calibration import FrictionExcitation, free_motion_residuals
+    from filic.estimation.estimators import MomentumObserver
+
+    def run(with_steps: bool) -> tuple[np.ndarray, np.ndarray]:
+        plant = Plant(robot, profile="ideal", seed=1)
+        twin = DigitalTwin(robot)
+        hold = JointHold(plant, twin, robot.home_q_rad)
+
+        def step(q: np.ndarray, v: np.ndarray) -> tuple[JointState, np.ndarray]:
+            hold.tick(q_target=q, v_target=v)
+            return plant.read(), hold.torque_step if with_steps else np.zeros(6)
+
+        return free_motion_residuals(step, FrictionExcitation(robot, twin), MomentumObserver(DigitalTwin(robot)), 4.0)
+
+    v, residual = run(True)
+    assert np.abs(v).max() > 1.0  # fast motion
+    rms = np.sqrt(np.mean(residual**2, axis=0))
+    assert rms.max() < 0.05, rms
+    _, without = run(False)
+    rms_without = np.sqrt(np.mean(without**2, axis=0))
+    assert rms_without[:3].min() > 0.1 and rms_without.max() > 3 * rms.max(), rms_without
+
+
+def test_friction_identified_on_the_plant_matches_its_coulomb_and_viscous_terms(robot):
+    """Free motion of the plant with the identified friction of the AIRBOT Play (``friction_only``): the Coulomb
+    levels within 0.03 Nm and the viscous terms within 0.06 Nm s/rad on every joint (the reading's torque is 0.5 ms
+    older than its position, which adds ~kp 0.25 ms to the upper arm's viscous terms)."""
+    from filic.estimation.calibration import identify_friction
+    from filic.sim.profiles import get_profile
+
+    profile = get_profile("friction_only")
+    model = identify_friction(robot, "friction_only", seconds=6.0, seed=2)
+    np.testing.assert_allclose(model.coulomb_nm, profile.frictionloss_nm, atol=0.03)
+    np.testing.assert_allclose(model.viscous_nm_s_per_rad, profile.damping_nm_s_per_rad, atol=0.06)

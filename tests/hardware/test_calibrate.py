@@ -35,12 +35,12 @@ def test_the_calibration_over_the_bus_finds_the_plants_torque_constants_and_fric
     assert truth["torque_scale"] == pytest.approx([1.0, 1.05, 0.96, 1.0, 1.0, 1.0])  # the default profile's
     # joints 2 and 3's torque constants (+5 %, -4 %) within 1.5 % from two poses; the others keep 1 (no signal)
     assert np.abs(np.array(m["torque_scale"]) - truth["torque_scale"]).max() < 0.015
-    # friction: every Coulomb level within 0.05 Nm (the plant-side calibration's 0.03; on the bus's receipt times
-    # instead of the hold's clock the observer's residual was off by up to 0.65 Nm), the wrist's viscous terms within
-    # 0.1 Nm s/rad (the upper arm's small ones go into its Coulomb levels)
+    # friction: every Coulomb level within 0.03 Nm (on the bus's receipt times instead of the hold's clock the
+    # observer's residual was off by up to 0.65 Nm) and every viscous term within 0.06 Nm s/rad (before the observer
+    # knew of the commands' torque steps, the upper arm's read 0 and its Coulomb levels up to 0.05 Nm short)
     coulomb, viscous = np.array(m["coulomb_nm"]), np.array(m["viscous_nm_s_per_rad"])
-    assert np.abs(coulomb - truth["coulomb_nm"]).max() < 0.05
-    assert np.abs(viscous[3:] - truth["viscous_nm_s_per_rad"][3:]).max() < 0.1
+    assert np.abs(coulomb - truth["coulomb_nm"]).max() < 0.03
+    assert np.abs(viscous - truth["viscous_nm_s_per_rad"]).max() < 0.06
     assert m["lost_replies"] == [0] * 6 and m["host_ticks"] > 5 * 250
     cal = EstimatorCalibration.from_json(calibrated / "calibration.json", 6)
     assert cal.torque_scale.tolist() == m["torque_scale"]

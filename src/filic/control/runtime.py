@@ -267,6 +267,9 @@ class ControlLoop:
         self.wrench = np.zeros(6)
         self.q_set = zeros.copy()
         self.last_command: MitCommand | None = None
+        # the motors' torque step (Nm) when the last command replaced the one before (MitCommand.torque_step),
+        # handed to the estimator; offline estimators fed the same readings need it too (estimator dynamic)
+        self.torque_step = zeros.copy()
         self.last_ik: IKResult | None = None
         self.hold_reason: str | None = None
         self._interp = JointInterpolator(zeros, self.ticks_per_outer)
@@ -586,6 +589,8 @@ class ControlLoop:
             return
         cmd = checked
         self.robot.send(cmd)
+        self.torque_step = cmd.torque_step(self.last_command, q, v, self.safety.torque_limit)
+        self.estimator.command_step(self.torque_step)
         self.last_command = cmd
         self.q_set = q_set
 

@@ -109,24 +109,27 @@ def identify_friction(robot: RobotConfig, profile: str, seconds: float = 8.0, to
     observer = MomentumObserver(DigitalTwin(robot))
     if torque_scale is not None:
         observer.torque_scale = np.asarray(torque_scale, dtype=float)
-    def step(q: np.ndarray, v: np.ndarray) -> JointState:
+    def step(q: np.ndarray, v: np.ndarray) -> tuple[JointState, np.ndarray]:
         hold.tick(q_target=q, v_target=v)
-        return plant.read()
+        return plant.read(), hold.torque_step
 
     v, residual = free_motion_residuals(step, FrictionExcitation(robot, twin), observer, seconds)
     return FrictionModel.identify(v, residual)
 
 
-def free_motion_residuals(step: Callable[[np.ndarray, np.ndarray], JointState], excitation: FrictionExcitation,
-                          observer: MomentumObserver, seconds: float,
+def free_motion_residuals(step: Callable[[np.ndarray, np.ndarray], tuple[JointState, np.ndarray]],
+                          excitation: FrictionExcitation, observer: MomentumObserver, seconds: float,
                           on_tick: Callable[[], None] | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Run ``excitation`` for ``seconds`` at the host rate, ``step(q_target, v_target)`` returning each period's
-    reading, and feed the observer: (v rad/s, residual Nm) arrays (N, n) after the warm-up, for
-    ``FrictionModel.identify``. Shared by the plant-side and the bus-side calibration."""
+    """Run ``excitation`` for ``seconds`` at the host rate and feed the observer: (v rad/s, residual Nm) arrays
+    (N, n) after the warm-up, for ``FrictionModel.identify``. ``step(q_target, v_target)`` runs one period and
+    returns the reading after it and the torque step (Nm) its command made (``MitCommand.torque_step``), which the
+    observer needs: a target that moves makes the torque a sawtooth. Shared by the plant-side and the bus-side
+    calibration."""
     vs, residuals = [], []
     for tick in range(round(seconds * HOST_RATE_HZ)):
         t = tick / HOST_RATE_HZ
-        state = step(*excitation.target(t))
+        state, torque_step = step(*excitation.target(t))
+        observer.command_step(torque_step)  # the period just run started from the stepped torque
         observer.update(state)
         if t > excitation.warmup_s:
             vs.append(state.v)

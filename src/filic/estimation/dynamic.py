@@ -97,6 +97,7 @@ def run_dynamic(robot: RobotConfig, profile: str, seed: int = 0) -> dict:
         state = loop.state
         for name, est in variants.items():
             est_log[name][k] = est.update_arrays(state.q, state.v, state.tau, state.t)
+            est.command_step(loop.torque_step)
         truth[k] = plant.true_wrench()
         times[k] = loop.t
     contact = np.linalg.norm(truth[:, :3], axis=1) > 1.0

@@ -86,6 +86,14 @@ class WrenchEstimator:
     def reset(self) -> None:
         """Forget filter state (not the tare)."""
 
+    def command_step(self, delta_tau_nm: np.ndarray) -> None:
+        """The motors' torque stepped by ``delta_tau_nm`` (Nm, as the motors measure it) right after the last
+        reading: a new MIT command took effect (``MitCommand.torque_step``). The set-point is held between commands,
+        so the torque of a moving arm is a sawtooth: it steps at each command and falls back as the joint follows.
+        The momentum observer integrates the torque over each host period, so it starts the period from the stepped
+        value rather than from the reading before the step; estimators of one reading ignore it (half a step added
+        to the next reading made free motion better and contact worse: docs/experiments.md, forty-fourth session)."""
+
     # -- hot path ------------------------------------------------------------------------------------
     def _sync(self, q: np.ndarray, v: np.ndarray) -> None:
         self.twin.sync(q, v)
@@ -276,6 +284,9 @@ class MomentumObserver(WrenchEstimator):
         self._r = np.zeros(self.n)
         self._prev_p = None
         self._prev_M = None
+
+    def command_step(self, delta_tau_nm: np.ndarray) -> None:
+        self._prev_drive = self._prev_drive + np.asarray(delta_tau_nm, dtype=float) * self.torque_scale
 
     def _model_residual(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, t: float) -> np.ndarray:
         m, d = self._m, self._d

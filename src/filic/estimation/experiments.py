@@ -72,6 +72,7 @@ def _hold_and_sample(
         hold.tick()
         state = plant.read()
         for name, est in estimators.items():
+            est.command_step(hold.torque_step)
             w = est.update(state)
             if tick >= settle_ticks and (tick - settle_ticks) % period_ticks == period_ticks - 1:
                 out[name].append(w.copy())

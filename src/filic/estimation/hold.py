@@ -25,6 +25,9 @@ class JointHold:
         self.substeps = round(1.0 / (host_rate_hz * plant.timestep))
         gains = plant.robot.control
         self.kp, self.kd = gains.kp_nm_per_rad, gains.kd_nm_s_per_rad
+        self.limit_nm = plant.robot.control.torque_limit_nm
+        self.command: MitCommand | None = None
+        self.torque_step = np.zeros(plant.n_joints)  # Nm: the motors' torque step at the last command
         plant.set_joint_state(self.q0)
         plant.enable()
 
@@ -36,5 +39,7 @@ class JointHold:
         command = MitCommand.hold(q_des, self.kp, self.kd, tau_ff)
         if v_target is not None:
             command.v_des = np.asarray(v_target, dtype=float)
+        self.torque_step = command.torque_step(self.command, state.q, state.v, self.limit_nm)
         self.plant.send(command)
+        self.command = command
         self.plant.step(self.substeps)

@@ -51,10 +51,15 @@ class OfflineEstimator:
         t: np.ndarray | None = None,
         method: str = "inverse_dynamics",
         gain: float = 60.0,
+        torque_step: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Wrenches (N, 6) for readings q (rad), v (rad/s), tau (Nm), times t (s, needed by the observer)."""
+        """Wrenches (N, 6) for readings q (rad), v (rad/s), tau (Nm), times t (s, needed by the observer).
+
+        ``torque_step`` (N, n, Nm; the observer only): the motors' torque step at the command sent after each
+        reading (``MitCommand.torque_step``, ``WrenchEstimator.command_step``); zeros if not given."""
         q, v, tau = (np.asarray(x, dtype=float) for x in (q, v, tau))
-        self._check(q=q, v=v, tau=tau)
+        steps = np.zeros_like(q) if torque_step is None else np.asarray(torque_step, dtype=float)
+        self._check(q=q, v=v, tau=tau, torque_step=steps)
         bias, jac = self.dynamics.bias_and_jacobian(q, v)
         tau = tau * self.torque_scale
         if method == "inverse_dynamics":
@@ -62,12 +67,13 @@ class OfflineEstimator:
         elif method == "momentum_observer":
             if t is None or len(t) != len(q):
                 raise FilicError("the momentum observer needs one timestamp per sample")
-            residual = self._momentum_residual(q, v, tau, bias, np.asarray(t, dtype=float), gain)
+            residual = self._momentum_residual(q, v, tau, bias, np.asarray(t, dtype=float), gain,
+                                               steps * self.torque_scale)
         else:
             raise FilicError(f"unknown offline method {method!r} (inverse_dynamics, momentum_observer)")
         return solve_transpose_batch(jac, residual - self.bias)
 
-    def _momentum_residual(self, q, v, tau, bias, t, gain) -> np.ndarray:
+    def _momentum_residual(self, q, v, tau, bias, t, gain, steps) -> np.ndarray:
         """The observer of ``estimators.MomentumObserver`` (trapezoidal), as an IIR filter along time."""
         mass = self.dynamics.mass_matrix(q)
         p = np.einsum("nij,nj->ni", mass, v)
@@ -77,7 +83,7 @@ class OfflineEstimator:
         drive = tau - bias
         v_mid = 0.5 * (v[1:] + v[:-1])
         u = (
-            0.5 * (drive[1:] + drive[:-1])
+            0.5 * (drive[1:] + drive[:-1] + steps[:-1])
             + np.einsum("nij,nj->ni", np.diff(mass, axis=0), v_mid) / dt[:, None]
         )
         x = np.diff(p, axis=0) / dt[:, None] - u

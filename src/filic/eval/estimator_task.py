@@ -95,6 +95,7 @@ def run_episode(job: EpisodeJob) -> dict[str, Any]:
         truth.append((env.plant.true_wrench() if window is None else window[0])[:3].copy())
         for name, est in variants.items():
             estimates[name].append(est.update_arrays(s.q, s.v, s.tau, s.t)[:3].copy())
+            est.command_step(lp.torque_step)
 
     loop.tick_listeners.append(log)
     action_ticks: list[int] = []  # host ticks logged when each expert action was decided

@@ -69,6 +69,9 @@ class ArmHold:
         self.ticks = 0
         self.overruns = 0
         self._deadline = 0.0
+        self.limit_nm = np.asarray(config.control.torque_limit_nm, dtype=float)
+        self.command: Any = None
+        self.torque_step = np.zeros(config.n_joints)  # Nm: the motors' torque step at the last tick's command
 
     def start(self) -> np.ndarray:
         """Enable the motors and hold the present pose; returns it (rad)."""
@@ -76,7 +79,8 @@ class ArmHold:
 
         self.robot.enable()
         q = self._screen(self.robot.read()).q
-        self.robot.send(MitCommand.hold(q, self.kp, self.kd, self.twin.gravity(q)))
+        self.command = MitCommand.hold(q, self.kp, self.kd, self.twin.gravity(q))
+        self.robot.send(self.command)
         self._deadline = time.perf_counter()
         return np.asarray(q, dtype=float).copy()
 
@@ -107,6 +111,8 @@ class ArmHold:
         if v_target is not None:
             command.v_des = np.asarray(v_target, dtype=float)
         self.robot.send(command)
+        self.torque_step = command.torque_step(self.command, state.q, state.v, self.limit_nm)
+        self.command = command
         self.ticks += 1
         if self.wall_clock:
             self._deadline += self.period_s
@@ -273,7 +279,8 @@ def calibrate(args: argparse.Namespace, out: Path) -> dict[str, Any]:
         hold.ramp_to(excitation.home, args.speed_rad_s)
         observer = MomentumObserver(DigitalTwin(config))
         observer.torque_scale = scale.copy()
-        v, residual = free_motion_residuals(hold.tick, excitation, observer, args.friction_s, on_tick=bar.update)
+        v, residual = free_motion_residuals(lambda q, v: (hold.tick(q, v), hold.torque_step), excitation, observer,
+                                            args.friction_s, on_tick=bar.update)
         friction = FrictionModel.identify(v, residual)
         hold.ramp_to(excitation.home, args.speed_rad_s)
         hold.ramp_to(q_rest, args.speed_rad_s)
@@ -341,9 +348,11 @@ def main(argv: list[str]) -> int:
     if truth is not None:
         err = np.abs(np.array(m["torque_scale"]) - truth["torque_scale"]).max()
         fc_err = np.abs(np.array(m["coulomb_nm"]) - truth["coulomb_nm"]).max()
-        against = f"; vs the plant: scale within {err:.3f}, Coulomb within {fc_err:.3f} Nm"
-    print(f"torque scale {np.round(m['torque_scale'], 3).tolist()}, Coulomb {np.round(m['coulomb_nm'], 3).tolist()} Nm",
-          file=sys.stderr)
+        b_err = np.abs(np.array(m["viscous_nm_s_per_rad"]) - truth["viscous_nm_s_per_rad"]).max()
+        against = (f"; vs the plant: scale within {err:.3f}, Coulomb within {fc_err:.3f} Nm, viscous within "
+                   f"{b_err:.3f} Nm s/rad")
+    print(f"torque scale {np.round(m['torque_scale'], 3).tolist()}, Coulomb {np.round(m['coulomb_nm'], 3).tolist()} "
+          f"Nm, viscous {np.round(m['viscous_nm_s_per_rad'], 3).tolist()} Nm s/rad", file=sys.stderr)
     summary(f"hardware calibrate: {m['host_ticks']} ticks in {m['wall_s']:.1f} s, {m['overruns']} overruns, lost "
             f"replies {sum(m['lost_replies'])}{against} -> {out / 'calibration.json'} (filic hardware run "
             f"--calibration)")

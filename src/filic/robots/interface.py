@@ -54,6 +54,16 @@ class MitCommand:
         """The torque (Nm) the motor law gives at state (q, v), before the motor's torque clamp."""
         return self.kp * (self.q_des - q) + self.kd * (self.v_des - v) + self.tau_ff
 
+    def torque_step(self, previous: MitCommand | None, q: np.ndarray, v: np.ndarray,
+                    limit_nm: np.ndarray) -> np.ndarray:
+        """How much (Nm, per joint) the motors' torque jumps when this command replaces ``previous`` at state
+        (q, v): both laws clamped at ``limit_nm``. The set-point is held between commands, so a moving target
+        makes the torque a sawtooth: it steps at every command (kp times the target's advance) and falls back as
+        the joint follows. Zeros without a previous command."""
+        if previous is None:
+            return np.zeros(len(self.q_des))
+        return np.clip(self.law(q, v), -limit_nm, limit_nm) - np.clip(previous.law(q, v), -limit_nm, limit_nm)
+
     def validate(self, n_joints: int) -> MitCommand:
         """Raise FilicError on wrong joint counts or non-finite values; return self."""
         fields = (self.q_des, self.v_des, self.kp, self.kd, self.tau_ff)
