@@ -88,3 +88,28 @@ def test_a_seven_joint_arm_runs_the_same_loop(arm7):
     err = _track(loop, plant, path, 1.6)  # 1.04 s of path, then settling
     assert err[-25:].max() < 1e-3  # settled on the end point
     assert np.sqrt(np.mean(err**2)) < 3e-3
+
+
+def test_the_loop_tells_the_observer_of_each_commands_torque_step(airbot):
+    """A fast move (0.25 m/s) on an exact twin, nothing touching: the momentum observer in the loop reads almost no
+    force. Each command steps the motors' torque (the set-point is held between commands); told of the steps it reads
+    a fraction of what it reads without them."""
+    rms = {}
+    for told in (True, False):
+        plant = Plant(airbot, profile="ideal")
+        loop = ControlLoop(airbot, plant, LoopConfig(estimator="momentum_observer"))
+        if not told:
+            loop.estimator.command_step = lambda delta: None  # type: ignore[method-assign]
+        home = loop.start().ee_pos
+        src = ScriptedTrajectory(line_path(home, home + np.array([0.0, 0.15, 0.0]), 0.25))
+        forces = []
+        obs = loop.observation()
+        for _ in range(round(0.6 * 25)):
+            loop.submit_target(src.next_target(obs))
+            for _ in range(10):
+                loop.host_tick()
+                forces.append(np.linalg.norm(loop.wrench[:3]))
+            obs = loop.observation()
+        rms[told] = float(np.sqrt(np.mean(np.square(forces))))
+    assert rms[True] < 0.5, rms
+    assert rms[False] > 3 * rms[True], rms

@@ -12,7 +12,9 @@ Methods (``make_estimator(name, twin)``):
 - ``inverse_dynamics``: quasi-static, qacc = 0 as in the authors' code: tau_model = g(q) + C(q, v) v.
 - ``inverse_dynamics_accel``: adds M(q) a with a from low-pass-filtered velocity differences.
 - ``momentum_observer``: generalised momentum observer (De Luca); needs no acceleration; first-order
-  response to the external torque with gain ``gain`` (1/s).
+  response to the external torque with gain ``gain`` (1/s). It integrates the torque over each host period, so
+  the loop tells it of each command's torque step (``command_step``): the motors hold their set-point between
+  commands, and the torque of a moving arm is a sawtooth.
 
 All take an optional ``FrictionModel`` (joint Coulomb + viscous, added to tau_model) and a tare: a joint-space
 bias measured while nothing touches the robot and subtracted from every later residual.
