@@ -359,9 +359,7 @@ class ControlLoop:
         settle = self.cfg.settle()
         for k in range(settle + self.cfg.tare_ticks):
             tau_hat = self.feedforward.compute(self.state.q, self.state.v)
-            cmd = self.law.command(self.q_set, tau_hat, t=self.t)
-            self.robot.send(cmd)
-            self.last_command = cmd
+            self._send(self.law.command(self.q_set, tau_hat, t=self.t))
             self._advance()
             self.tick += 1
             state, stale = self._read()
@@ -521,8 +519,15 @@ class ControlLoop:
         if cmd is not None:
             if cmd.v_des.any():
                 cmd = MitCommand(cmd.q_des, np.zeros(self.n), cmd.kp, cmd.kd, cmd.tau_ff, self.t)
-                self.last_command = cmd
-            self.robot.send(cmd)
+            self._send(cmd)
+
+    def _send(self, cmd: MitCommand) -> None:
+        """Send ``cmd`` to the motors and hand the estimator the torque step it makes at the last good reading
+        (``MitCommand.torque_step``, kept as ``torque_step``): every command goes through here."""
+        self.robot.send(cmd)
+        self.torque_step = cmd.torque_step(self.last_command, self.state.q, self.state.v, self.safety.torque_limit)
+        self.estimator.command_step(self.torque_step)
+        self.last_command = cmd
 
     def _host_work(self, k: int) -> None:
         t = self.t
@@ -587,11 +592,7 @@ class ControlLoop:
         if checked is None:
             self._hold_last_command("command_not_finite")
             return
-        cmd = checked
-        self.robot.send(cmd)
-        self.torque_step = cmd.torque_step(self.last_command, q, v, self.safety.torque_limit)
-        self.estimator.command_step(self.torque_step)
-        self.last_command = cmd
+        self._send(checked)
         self.q_set = q_set
 
     # -- driving ---------------------------------------------------------------------------------------
