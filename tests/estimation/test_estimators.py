@@ -295,3 +295,53 @@ def test_friction_identified_on_the_plant_matches_its_coulomb_and_viscous_terms(
     model = identify_friction(robot, "friction_only", seconds=6.0, seed=2)
     np.testing.assert_allclose(model.coulomb_nm, profile.frictionloss_nm, atol=0.03)
     np.testing.assert_allclose(model.viscous_nm_s_per_rad, profile.damping_nm_s_per_rad, atol=0.06)
+
+
+def test_the_period_mean_reads_the_sawtooth_s_mean_in_motion_and_the_reading_at_rest(robot):
+    """``period_mean``: an exact twin (``ideal``) in free motion, with inertia (``inverse_dynamics_accel``). The
+    reading just before each command is the bottom of the torque's sawtooth, ~kp T / 2 v below the mean that moves
+    the arm; the period's mean (the trapezoid of the reading and the previous reading plus its step) removes most of
+    it. A joint that does not move (in contact, at rest) keeps each step: the mean is then the reading itself."""
+    from filic.estimation.calibration import FrictionExcitation, free_motion_residuals
+    from filic.estimation.estimators import SINGLE_READING_METHODS, AccelInverseDynamicsEstimator
+
+    assert SINGLE_READING_METHODS == ("inverse_dynamics", "inverse_dynamics_accel")
+
+    def run(period_mean: bool) -> tuple[np.ndarray, np.ndarray]:
+        plant = Plant(robot, profile="ideal", seed=1)
+        twin = DigitalTwin(robot)
+        hold = JointHold(plant, twin, robot.home_q_rad)
+
+        def step(q: np.ndarray, v: np.ndarray) -> tuple[JointState, np.ndarray]:
+            hold.tick(q_target=q, v_target=v)
+            return plant.read(), hold.torque_step
+
+        est = AccelInverseDynamicsEstimator(DigitalTwin(robot))
+        est.period_mean = period_mean
+        return free_motion_residuals(step, FrictionExcitation(robot, twin), est, 4.0)
+
+    v, mean = run(True)
+    _, bottom = run(False)
+    assert np.abs(v).max() > 1.0  # fast motion
+    rms_mean = np.sqrt(np.mean(mean[:, :3] ** 2, axis=0))
+    rms_bottom = np.sqrt(np.mean(bottom[:, :3] ** 2, axis=0))
+    assert np.all(rms_mean < 0.5 * rms_bottom), (rms_mean, rms_bottom)
+    # the bottom's error is the sawtooth: it follows -v on the upper arm
+    assert all(np.corrcoef(v[:, j], bottom[:, j])[0, 1] < -0.8 for j in range(3))
+
+    # at rest under a growing push: each command steps the torque and the joint does not follow
+    est = make_estimator("inverse_dynamics", DigitalTwin(robot))
+    est.period_mean = True
+    q0 = robot.home_q_rad
+    still = make_estimator("inverse_dynamics", DigitalTwin(robot))
+    tau = np.zeros(6)
+    step_nm = np.array([0.2, -0.1, 0.05, 0.0, 0.0, 0.0])
+    for k in range(5):
+        s = JointState(q=q0, v=np.zeros(6), tau=tau, t=k / 250)
+        np.testing.assert_allclose(est.update(s), still.update(s), atol=1e-9)
+        est.command_step(step_nm)
+        tau = tau + step_nm
+    # a bad reading is refused and does not poison the next
+    with pytest.raises(FilicError, match="non-finite joint torque"):
+        est.update_arrays(q0, np.zeros(6), np.full(6, np.nan), 1.0)
+    assert np.isfinite(est.update_arrays(q0, np.zeros(6), tau, 1.004)).all()

@@ -54,7 +54,7 @@ def test_estimators_experiment_runs_and_the_observer_removes_the_dart_phantom(tm
     assert m["expert_successes"] == 1 and m["host_ticks"] % 10 == 0 and m["free_air_ticks"] > 0
     v = m["variants"]
     assert set(v) == {f"{a}+cal{b}" for a in ("inverse_dynamics", "inverse_dynamics_accel", "momentum_observer")
-                      for b in ("", "+stiction")}
+                      for b in ("", "+stiction")} | {"inverse_dynamics+cal+mean", "inverse_dynamics_accel+cal+mean"}
     assert v["momentum_observer+cal"]["free_air_median_n"] < 0.6 * v["inverse_dynamics+cal"]["free_air_median_n"]
     assert (out / "estimators.png").stat().st_size > 10_000
     # the phantom does not fool the expert's touch cue: it declares touch when the peg lands, not in the air

@@ -118,7 +118,7 @@ def identify_friction(robot: RobotConfig, profile: str, seconds: float = 8.0, to
 
 
 def free_motion_residuals(step: Callable[[np.ndarray, np.ndarray], tuple[JointState, np.ndarray]],
-                          excitation: FrictionExcitation, observer: MomentumObserver, seconds: float,
+                          excitation: FrictionExcitation, observer: WrenchEstimator, seconds: float,
                           on_tick: Callable[[], None] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Run ``excitation`` for ``seconds`` at the host rate and feed the observer: (v rad/s, residual Nm) arrays
     (N, n) after the warm-up, for ``FrictionModel.identify``. ``step(q_target, v_target)`` runs one period and

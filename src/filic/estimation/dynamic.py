@@ -5,7 +5,8 @@ settle (1 s), fast free motion (a 16 cm circle at 0.25 m/s, 4 s), move down over
 (command 5 mm into it), hold, slide 8 cm while pressing and back (4 cm/s), lift off, hold still in the air (2 s).
 Every estimator variant is fed the same 250 Hz readings; "+cal" variants use the plant calibration
 (torque-constant scale from a known mass, friction identified from free motion, ``filic.estimation.calibration``),
-"+stiction" ones also shrink residuals by the friction's static band (``filic.estimation.estimators``); all
+"+stiction" ones also shrink residuals by the friction's static band, "+mean" ones read the torque's mean over
+each host period (``period_mean``, the single-reading methods; both ``filic.estimation.estimators``); all
 variants are tared at the start. ``force_rmse_free_rest_n`` is the error while the arm holds still in the air
 after the lift (from 14.5 s): what joint friction, holding the springs, makes an estimator read with no contact.
 Contact samples are those where the true force exceeds 1 N. The metrics give the error against the raw truth, against
@@ -23,7 +24,7 @@ import numpy as np
 
 from filic.errors import FilicError
 from filic.estimation.calibration import calibrate_plant
-from filic.estimation.estimators import METHODS, make_estimator
+from filic.estimation.estimators import METHODS, SINGLE_READING_METHODS, make_estimator
 from filic.estimation.twin import DigitalTwin
 from filic.outputs import prepare_out, progress, summary, write_metrics
 from filic.robots.config import RobotConfig
@@ -81,6 +82,9 @@ def run_dynamic(robot: RobotConfig, profile: str, seed: int = 0) -> dict:
         variants[f"{method}+cal"] = calibration.apply(make_estimator(method, DigitalTwin(robot)))
         variants[f"{method}+cal+stiction"] = calibration.apply(make_estimator(method, DigitalTwin(robot)))
         variants[f"{method}+cal+stiction"].stiction = True
+        if method in SINGLE_READING_METHODS:
+            variants[f"{method}+cal+mean"] = calibration.apply(make_estimator(method, DigitalTwin(robot)))
+            variants[f"{method}+cal+mean"].period_mean = True
     loop = ControlLoop(robot, plant, LoopConfig(tare_ticks=25))
     loop.start()
     tare_states = [plant.read() for _ in range(10)]

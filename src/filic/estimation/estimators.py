@@ -33,6 +33,14 @@ friction could be holding as unknown: at rest a joint spring's torque of up to F
 rather than by a contact, so the residual is shrunk towards 0 by ``FrictionModel.static_band(v)`` (F_c at
 rest, 0 once sliding). A free arm at rest then reads no force; the price is that a contact at rest loses up
 to F_c per joint of its torque (measured in ``filic estimator dynamic`` and ``static-load``).
+
+``period_mean = True`` (beyond the paper; the single-reading estimators) replaces each torque reading by the
+torque's mean over the host period that ends with it: half the sum of the reading and of the previous reading plus
+the previous command's torque step (``command_step``), the trapezoid that the momentum observer integrates. A
+moving arm's torque is a sawtooth (the motors hold each set-point for a period), and a reading taken just before
+the next command is its bottom, about kp T v / 2 below the mean that moves the arm; in contact the torque does not
+fall back, and the mean is the reading. It costs half a host period (2 ms) of delay. Measured in
+docs/experiments.md (forty-fifth session).
 """
 
 from __future__ import annotations
@@ -75,6 +83,8 @@ class WrenchEstimator:
         self.wrench = np.zeros(6)
         self.residual = np.zeros(self.n)
         self.stiction = False  # shrink residuals by the friction's static band (see the module docstring)
+        self.period_mean = False  # read the torque's mean over the host period (see the module docstring)
+        self._tooth_top: np.ndarray | None = None  # the previous reading plus its command's step (Nm, scaled)
         self._taring = False
         self.load_kg = 0.0  # the load tare's point mass at the load body's centre of mass (kg; 0 without)
         self._load_body = -1  # twin body id of the load (track_load), -1: a joint-space tare only
@@ -85,16 +95,30 @@ class WrenchEstimator:
         self.load_torque_nm = np.zeros(self.n)
         self._up = -m.opt.gravity.copy()  # m/s^2, world: what holds a mass up against gravity
 
+    integrates_torque = False  # True: the estimator integrates the torque over each period itself
+
     def reset(self) -> None:
         """Forget filter state (not the tare)."""
+        self._tooth_top = None
 
     def command_step(self, delta_tau_nm: np.ndarray) -> None:
         """The motors' torque stepped by ``delta_tau_nm`` (Nm, as the motors measure it) right after the last
         reading: a new MIT command took effect (``MitCommand.torque_step``). The set-point is held between commands,
         so the torque of a moving arm is a sawtooth: it steps at each command and falls back as the joint follows.
         The momentum observer integrates the torque over each host period, so it starts the period from the stepped
-        value rather than from the reading before the step; estimators of one reading ignore it (half a step added
-        to the next reading made free motion better and contact worse: docs/experiments.md, forty-fourth session)."""
+        value rather than from the reading before the step. Estimators of one reading use it with ``period_mean``
+        and ignore it without (half a step added to the next reading made free motion better and contact worse:
+        docs/experiments.md, forty-fourth session)."""
+        if self._tooth_top is not None:
+            self._tooth_top = self._tooth_top + np.asarray(delta_tau_nm, dtype=float) * self.torque_scale
+
+    def _period_torque(self, tau: np.ndarray) -> np.ndarray:
+        """The torque (Nm, scaled) that the residual uses: the reading, or with ``period_mean`` its period's mean."""
+        if not self.period_mean or self.integrates_torque:
+            return tau
+        top = self._tooth_top
+        self._tooth_top = np.array(tau, dtype=float) if np.isfinite(tau).all() else None  # a bad reading: restart
+        return tau if top is None else 0.5 * (tau + top)
 
     # -- hot path ------------------------------------------------------------------------------------
     def _sync(self, q: np.ndarray, v: np.ndarray) -> None:
@@ -110,7 +134,7 @@ class WrenchEstimator:
         A non-finite reading raises FilicError; it never becomes a wrench.
         """
         self._sync(q, v)
-        residual = self._model_residual(q, v, tau * self.torque_scale, t)
+        residual = self._model_residual(q, v, self._period_torque(tau * self.torque_scale), t)
         if self.friction is not None:
             residual = residual - self.friction.torque(v)
         if self.load_kg != 0.0:
@@ -234,6 +258,7 @@ class AccelInverseDynamicsEstimator(WrenchEstimator):
         self._ma = np.zeros(twin.model.nv)
 
     def reset(self) -> None:
+        super().reset()
         self._acc = np.zeros(self.n)
         self._prev_v = None
 
@@ -264,6 +289,7 @@ class MomentumObserver(WrenchEstimator):
     """
 
     method = "momentum_observer"
+    integrates_torque = True
 
     def __init__(
         self,
@@ -283,6 +309,7 @@ class MomentumObserver(WrenchEstimator):
         self._prev_v = np.zeros(self.n)
 
     def reset(self) -> None:
+        super().reset()
         self._r = np.zeros(self.n)
         self._prev_p = None
         self._prev_M = None
@@ -313,14 +340,18 @@ class MomentumObserver(WrenchEstimator):
         return -self._r
 
 
+_CLASSES: dict[str, type[WrenchEstimator]] = {
+    cls.method: cls for cls in (InverseDynamicsEstimator, AccelInverseDynamicsEstimator, MomentumObserver)
+}
+assert tuple(_CLASSES) == METHODS
+# the methods that read one torque per period, which ``period_mean`` applies to
+SINGLE_READING_METHODS = tuple(m for m, cls in _CLASSES.items() if not cls.integrates_torque)
+
+
 def make_estimator(
     method: str, twin: DigitalTwin, friction: FrictionModel | None = None, rate_hz: float = 250.0
 ) -> WrenchEstimator:
     """Build an estimator by name (one of ``METHODS``)."""
-    if method == "inverse_dynamics":
-        return InverseDynamicsEstimator(twin, friction, rate_hz)
-    if method == "inverse_dynamics_accel":
-        return AccelInverseDynamicsEstimator(twin, friction, rate_hz)
-    if method == "momentum_observer":
-        return MomentumObserver(twin, friction, rate_hz)
-    raise FilicError(f"unknown estimator method {method!r} (known: {', '.join(METHODS)})")
+    if method not in _CLASSES:
+        raise FilicError(f"unknown estimator method {method!r} (known: {', '.join(METHODS)})")
+    return _CLASSES[method](twin, friction, rate_hz)

@@ -6,7 +6,8 @@ task, under the recording protocol's own motion. This runs ``--episodes`` script
 noise on the executed command, the inner loop's friction feed-forward) and feeds every estimator variant the same
 250 Hz readings as the loop's own (``--estimator``, which the expert watches for touch). All are calibrated
 on the plant (torque scale + friction, as the environment does) and share the loop's tare; ``+stiction`` also
-shrinks residuals by the friction's static band.
+shrinks residuals by the friction's static band, ``+mean`` reads the torque's mean over each host period
+(``period_mean``, the single-reading methods).
 
 Per variant, force norms (N) over the host ticks, against the plant's true contact force over the same tick (the
 mean of its 8 physics steps: one step's contact force flickers, ``filic.sim.plant``; this takes the window the
@@ -32,7 +33,7 @@ import numpy as np
 from filic.data.collection import check_protocol_flags
 from filic.data.protocol import check_ranges
 from filic.errors import FilicError
-from filic.estimation.estimators import METHODS
+from filic.estimation.estimators import METHODS, SINGLE_READING_METHODS
 from filic.outputs import prepare_out, progress, summary, write_metrics
 from filic.sim.profiles import PROFILES
 
@@ -42,8 +43,10 @@ TOUCH_THRESHOLD_N = 4.0  # the scripted expert's estimated-force touch cue (fili
 
 
 def variant_names() -> list[str]:
-    """The estimator variants compared: every method calibrated, with and without the stiction band."""
-    return [f"{m}+cal{s}" for m in METHODS for s in ("", "+stiction")]
+    """The estimator variants compared: every method calibrated, with and without the stiction band, and the
+    single-reading methods with the period's mean torque (``+mean``)."""
+    names = [f"{m}+cal{s}" for m in METHODS for s in ("", "+stiction")]
+    return names + [f"{m}+cal+mean" for m in SINGLE_READING_METHODS]
 
 
 @dataclass(frozen=True)
@@ -84,6 +87,7 @@ def run_episode(job: EpisodeJob) -> dict[str, Any]:
         method = name.split("+")[0]
         est = env.calibration.apply(make_estimator(method, DigitalTwin(env.robot), rate_hz=loop.cfg.host_hz))
         est.stiction = name.endswith("+stiction")
+        est.period_mean = name.endswith("+mean")
         est.bias = loop.estimator.bias.copy()  # the loop's tare, taken at rest before any motion
         variants[name] = est
     truth: list[np.ndarray] = []
