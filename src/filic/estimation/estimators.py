@@ -64,6 +64,7 @@ class WrenchEstimator:
     """Base: twin sync, residual -> wrench. Subclasses define ``_model_residual``."""
 
     method = "base"
+    integrates_torque = False  # True: the estimator integrates the torque over each period itself
 
     def __init__(self, twin: DigitalTwin, friction: FrictionModel | None = None, rate_hz: float = 250.0):
         self.twin = twin
@@ -94,8 +95,6 @@ class WrenchEstimator:
         # what the inner loop adds to its feed-forward to hold the load (LoopConfig.load_feedforward)
         self.load_torque_nm = np.zeros(self.n)
         self._up = -m.opt.gravity.copy()  # m/s^2, world: what holds a mass up against gravity
-
-    integrates_torque = False  # True: the estimator integrates the torque over each period itself
 
     def reset(self) -> None:
         """Forget filter state (not the tare)."""
