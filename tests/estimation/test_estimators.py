@@ -257,23 +257,30 @@ def test_load_tare_identifies_a_tool_load_and_follows_it_through_the_pose(robot)
         load.tare(heavy)
 
 
+def _ideal_free_motion(robot, estimator, with_steps: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """The calibration's free-motion excitation on an exact twin (``ideal``, seed 1) for 4 s, fed to ``estimator``
+    with each command's torque step (or zeros without ``with_steps``): (v rad/s, residual Nm) after the warm-up."""
+    from filic.estimation.calibration import FrictionExcitation, free_motion_residuals
+
+    plant = Plant(robot, profile="ideal", seed=1)
+    twin = DigitalTwin(robot)
+    hold = JointHold(plant, twin, robot.home_q_rad)
+
+    def step(q: np.ndarray, v: np.ndarray) -> tuple[JointState, np.ndarray]:
+        hold.tick(q_target=q, v_target=v)
+        return plant.read(), hold.torque_step if with_steps else np.zeros(6)
+
+    return free_motion_residuals(step, FrictionExcitation(robot, twin), estimator, 4.0)
+
+
 def test_the_observer_follows_the_sawtooth_of_a_held_set_point(robot):
     """An exact twin (``ideal``) in free motion: the residual is ~0. The set-point is held between commands, so the
     motors' torque steps at each command and falls back as the joint follows; an observer that integrates the
     torque from the reading before the step read ``-kp T / 2 v`` (~0.2 v Nm on the upper arm, kp 100, T 4 ms)."""
-    from filic.estimation.calibration import FrictionExcitation, free_motion_residuals
     from filic.estimation.estimators import MomentumObserver
 
     def run(with_steps: bool) -> tuple[np.ndarray, np.ndarray]:
-        plant = Plant(robot, profile="ideal", seed=1)
-        twin = DigitalTwin(robot)
-        hold = JointHold(plant, twin, robot.home_q_rad)
-
-        def step(q: np.ndarray, v: np.ndarray) -> tuple[JointState, np.ndarray]:
-            hold.tick(q_target=q, v_target=v)
-            return plant.read(), hold.torque_step if with_steps else np.zeros(6)
-
-        return free_motion_residuals(step, FrictionExcitation(robot, twin), MomentumObserver(DigitalTwin(robot)), 4.0)
+        return _ideal_free_motion(robot, MomentumObserver(DigitalTwin(robot)), with_steps)
 
     v, residual = run(True)
     assert np.abs(v).max() > 1.0  # fast motion
@@ -302,23 +309,14 @@ def test_the_period_mean_reads_the_sawtooth_s_mean_in_motion_and_the_reading_at_
     reading just before each command is the bottom of the torque's sawtooth, ~kp T / 2 v below the mean that moves
     the arm; the period's mean (the trapezoid of the reading and the previous reading plus its step) removes most of
     it. A joint that does not move (in contact, at rest) keeps each step: the mean is then the reading itself."""
-    from filic.estimation.calibration import FrictionExcitation, free_motion_residuals
     from filic.estimation.estimators import SINGLE_READING_METHODS, AccelInverseDynamicsEstimator
 
     assert SINGLE_READING_METHODS == ("inverse_dynamics", "inverse_dynamics_accel")
 
     def run(period_mean: bool) -> tuple[np.ndarray, np.ndarray]:
-        plant = Plant(robot, profile="ideal", seed=1)
-        twin = DigitalTwin(robot)
-        hold = JointHold(plant, twin, robot.home_q_rad)
-
-        def step(q: np.ndarray, v: np.ndarray) -> tuple[JointState, np.ndarray]:
-            hold.tick(q_target=q, v_target=v)
-            return plant.read(), hold.torque_step
-
         est = AccelInverseDynamicsEstimator(DigitalTwin(robot))
         est.period_mean = period_mean
-        return free_motion_residuals(step, FrictionExcitation(robot, twin), est, 4.0)
+        return _ideal_free_motion(robot, est)
 
     v, mean = run(True)
     _, bottom = run(False)

@@ -24,7 +24,7 @@ import numpy as np
 
 from filic.errors import FilicError
 from filic.estimation.calibration import calibrate_plant
-from filic.estimation.estimators import METHODS, SINGLE_READING_METHODS, make_estimator
+from filic.estimation.estimators import METHODS, SINGLE_READING_METHODS, WrenchEstimator, make_estimator
 from filic.estimation.twin import DigitalTwin
 from filic.outputs import prepare_out, progress, summary, write_metrics
 from filic.robots.config import RobotConfig
@@ -76,15 +76,19 @@ def run_dynamic(robot: RobotConfig, profile: str, seed: int = 0) -> dict:
 
     plant = Plant(robot, profile=profile, scene=robot.mjcf.parent / "scene.xml", seed=seed)
     calibration = calibrate_plant(robot, profile, seed=seed)
+
+    def calibrated(method: str, stiction: bool = False, period_mean: bool = False) -> WrenchEstimator:
+        est = calibration.apply(make_estimator(method, DigitalTwin(robot)))
+        est.stiction, est.period_mean = stiction, period_mean
+        return est
+
     variants = {}
     for method in METHODS:
         variants[method] = make_estimator(method, DigitalTwin(robot))
-        variants[f"{method}+cal"] = calibration.apply(make_estimator(method, DigitalTwin(robot)))
-        variants[f"{method}+cal+stiction"] = calibration.apply(make_estimator(method, DigitalTwin(robot)))
-        variants[f"{method}+cal+stiction"].stiction = True
+        variants[f"{method}+cal"] = calibrated(method)
+        variants[f"{method}+cal+stiction"] = calibrated(method, stiction=True)
         if method in SINGLE_READING_METHODS:
-            variants[f"{method}+cal+mean"] = calibration.apply(make_estimator(method, DigitalTwin(robot)))
-            variants[f"{method}+cal+mean"].period_mean = True
+            variants[f"{method}+cal+mean"] = calibrated(method, period_mean=True)
     loop = ControlLoop(robot, plant, LoopConfig(tare_ticks=25))
     loop.start()
     tare_states = [plant.read() for _ in range(10)]
